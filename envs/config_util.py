@@ -1,0 +1,103 @@
+"""Shared helpers for frozen-dataclass configs: JSON round trips and people-first validation.
+
+Every component in the project keeps its defaults in one frozen dataclass. This module is
+the one place that turns such a dataclass into JSON and back, and that raises the errors a
+person sees when a field is wrong. It must never import jax: configs are checked before any
+compile.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import typing
+from typing import Any, Iterable, Mapping, TypeVar
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A config field holds a value that is not allowed. The message names field, value and rule."""
+
+
+def fail(field: str, value: Any, allowed: str) -> None:
+    raise ConfigError(f"config field '{field}' = {value!r} is not allowed: {allowed}")
+
+
+def check_choice(field: str, value: Any, choices: Iterable[Any]) -> None:
+    choices = tuple(choices)
+    if value not in choices:
+        fail(field, value, "allowed values are " + ", ".join(repr(c) for c in choices))
+
+
+def check_range(field: str, value: float, low: float | None = None, high: float | None = None,
+                low_inclusive: bool = True, high_inclusive: bool = True) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        fail(field, value, "must be a finite number")
+    if low is not None and (value < low or (value == low and not low_inclusive)):
+        fail(field, value, f"must be {'>=' if low_inclusive else '>'} {low}"
+             + (f" and {'<=' if high_inclusive else '<'} {high}" if high is not None else ""))
+    if high is not None and (value > high or (value == high and not high_inclusive)):
+        fail(field, value, f"must be {'<=' if high_inclusive else '<'} {high}"
+             + (f" and {'>=' if low_inclusive else '>'} {low}" if low is not None else ""))
+
+
+def check_positive_int(field: str, value: Any, minimum: int = 1) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
+        fail(field, value, f"must be an integer >= {minimum}")
+
+
+def to_dict(config: Any) -> dict:
+    """A plain, JSON-ready dict of a (possibly nested) config dataclass."""
+    return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
+def to_json(config: Any, indent: int = 2) -> str:
+    return json.dumps(dataclasses.asdict(config), indent=indent, sort_keys=True)
+
+
+def from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
+    """Builds `cls` from a dict, recursing into nested dataclasses; unknown keys are errors."""
+    if not isinstance(data, Mapping):
+        fail(path or cls.__name__, data, f"expected a mapping for {cls.__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        fail(f"{path + '.' if path else ''}{unknown[0]}", data[unknown[0]],
+             f"unknown field of {cls.__name__}; known fields are " + ", ".join(sorted(fields)))
+    kwargs = {}
+    for name, value in data.items():
+        hint = hints[name]
+        sub_path = f"{path + '.' if path else ''}{name}"
+        if dataclasses.is_dataclass(hint) and isinstance(value, Mapping):
+            value = from_dict(hint, value, sub_path)
+        elif typing.get_origin(hint) is tuple and isinstance(value, list):
+            value = tuple(value)
+        kwargs[name] = value
+    return cls(**kwargs)
+
+
+def from_json(cls: type[T], text: str) -> T:
+    return from_dict(cls, json.loads(text))
+
+
+def replace(config: T, **changes: Any) -> T:
+    """dataclasses.replace that also accepts dotted keys for nested fields ('physics.friction')."""
+    flat: dict[str, Any] = {}
+    nested: dict[str, dict[str, Any]] = {}
+    for key, value in changes.items():
+        head, _, rest = key.partition(".")
+        if rest:
+            nested.setdefault(head, {})[rest] = value
+        else:
+            flat[head] = value
+    names = {f.name for f in dataclasses.fields(config)}
+    for key in list(flat) + list(nested):
+        if key not in names:
+            fail(key, changes.get(key), f"unknown field of {type(config).__name__}; known fields are "
+                 + ", ".join(sorted(names)))
+    for head, sub in nested.items():
+        flat[head] = replace(getattr(config, head), **sub)
+    return dataclasses.replace(config, **flat)

@@ -1,0 +1,172 @@
+"""Every default of the valve-turning environment, in one frozen, JSON round-tripping config.
+
+A config is validated when it is built, so a wrong value fails here, long before any MJX
+compile, with a message naming the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Tuple
+
+from envs.config_util import (check_choice, check_positive_int, check_range, fail, from_dict,
+                              from_json, replace, to_dict, to_json)
+
+SHAPES: Tuple[str, ...] = ("square", "triangle", "circle")
+SHAPE_CHOICES: Tuple[str, ...] = SHAPES + ("mixed",)  # "mixed": shapes cycle across the batch
+TASKS: Tuple[str, ...] = ("turn", "full")
+CASES: Tuple[str, ...] = ("default", "A", "B", "C")
+DIRECTIONS: Tuple[str, ...] = ("clockwise", "counterclockwise")
+CONES: Tuple[str, ...] = ("elliptic", "pyramidal")
+REWARDS: Tuple[str, ...] = ("dense", "sparse")
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneConfig:
+    """Geometry of the generated MJCF (metres, radians, kilograms)."""
+
+    handle_half_width_m: float = 0.02   # square half-side = circle radius = triangle half-extent across the grip
+    handle_half_height_m: float = 0.015
+    valve_pos_m: Tuple[float, float, float] = (0.30, 0.0, 0.12)  # hinge base, in the arm base frame
+    finger_radius_m: float = 0.008       # capsule finger pads: MJX collides capsules with box, mesh and cylinder
+    finger_half_length_m: float = 0.015
+    finger_open_m: float = 0.04          # travel of each finger from closed (0) to fully open
+    gripper_kp: float = 1000.0           # N/m; squeeze force = kp * handle half-width, clipped by grip_force_n
+    grip_force_n: float = 20.0
+    sim_dt_s: float = 0.005
+    ctrl_dt_s: float = 0.01
+    solver_iterations: int = 10         # fewer lets elliptic contacts drift (a spinning held circle at 4)
+    ls_iterations: int = 10
+    cone: str = "elliptic"               # elliptic + impratio keeps grasps from creeping (no noslip in MJX)
+    impratio: float = 10.0
+
+    def __post_init__(self):
+        check_range("scene.handle_half_width_m", self.handle_half_width_m, 0.005, 0.035)
+        check_range("scene.handle_half_height_m", self.handle_half_height_m, 0.005, 0.05)
+        if len(self.valve_pos_m) != 3:
+            fail("scene.valve_pos_m", self.valve_pos_m, "must be three numbers (x, y, z) in metres")
+        check_range("scene.finger_radius_m", self.finger_radius_m, 0.002, 0.02)
+        check_range("scene.finger_open_m", self.finger_open_m, self.handle_half_width_m + 0.005, 0.08)
+        check_range("scene.gripper_kp", self.gripper_kp, 0.0, low_inclusive=False)
+        check_range("scene.grip_force_n", self.grip_force_n, 0.0, low_inclusive=False)
+        check_range("scene.sim_dt_s", self.sim_dt_s, 1e-4, 0.02)
+        check_range("scene.ctrl_dt_s", self.ctrl_dt_s, self.sim_dt_s, 0.2)
+        ratio = self.ctrl_dt_s / self.sim_dt_s
+        if abs(ratio - round(ratio)) > 1e-6:
+            fail("scene.ctrl_dt_s", self.ctrl_dt_s, f"must be an integer multiple of sim_dt_s={self.sim_dt_s}")
+        check_positive_int("scene.solver_iterations", self.solver_iterations)
+        check_positive_int("scene.ls_iterations", self.ls_iterations)
+        check_choice("scene.cone", self.cone, CONES)
+        check_range("scene.impratio", self.impratio, 1.0, 100.0)
+
+    @property
+    def n_substeps(self) -> int:
+        return int(round(self.ctrl_dt_s / self.sim_dt_s))
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsConfig:
+    """Default physical properties; the randomization cases scale these per environment."""
+
+    friction: float = 1.0                 # sliding friction coefficient of finger pads and handles
+    valve_mass_kg: float = 0.5
+    valve_damping_nms: float = 0.1        # rotational damping, N*m*s/rad
+    valve_frictionloss_nm: float = 0.05   # dry resistance of the valve hinge, N*m
+    motor_strength: float = 1.0           # scales arm actuator gains and torque limits
+
+    def __post_init__(self):
+        check_range("physics.friction", self.friction, 0.0, 5.0, low_inclusive=False)
+        check_range("physics.valve_mass_kg", self.valve_mass_kg, 0.0, 50.0, low_inclusive=False)
+        check_range("physics.valve_damping_nms", self.valve_damping_nms, 0.0, 10.0)
+        check_range("physics.valve_frictionloss_nm", self.valve_frictionloss_nm, 0.0, 10.0)
+        check_range("physics.motor_strength", self.motor_strength, 0.0, 10.0, low_inclusive=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class DisturbanceConfig:
+    """Valve motion and sensor noise (paper Tables 5-6). Zero means off."""
+
+    location_circle_amplitude_m: float = 0.0     # valve base moves on a horizontal circle
+    orientation_circle_amplitude_deg: float = 0.0  # valve axis precesses on a cone
+    circle_frequency_hz: float = 0.1
+    location_walk_speed_m_s: float = 0.0          # random walk of the valve base
+    orientation_walk_speed_deg_s: float = 0.0     # random walk of the valve axis tilt
+    location_noise_m: float = 0.0                 # Gaussian sd on the observed valve position
+    orientation_noise_deg: float = 0.0            # Gaussian sd on the observed valve angle and tilt
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            check_range(f"disturbance.{f.name}", getattr(self, f.name), 0.0)
+        check_range("disturbance.location_circle_amplitude_m", self.location_circle_amplitude_m, 0.0, 0.5)
+        check_range("disturbance.orientation_circle_amplitude_deg", self.orientation_circle_amplitude_deg, 0.0, 60.0)
+
+    @property
+    def moves_valve(self) -> bool:
+        return (self.location_circle_amplitude_m > 0 or self.orientation_circle_amplitude_deg > 0
+                or self.location_walk_speed_m_s > 0 or self.orientation_walk_speed_deg_s > 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ValveConfig:
+    """The valve-turning environment: task, goal, shapes, randomization case and disturbances."""
+
+    task: str = "turn"                     # "turn": starts grasped (paper's simplified task); "full": reach, grasp, turn
+    shape: str = "square"                  # one of SHAPES, or "mixed" to cycle all three across the batch
+    target_deg: float = 45.0               # magnitude of the goal rotation
+    direction: str = "clockwise"           # seen from above, looking down the valve axis
+    case: str = "default"                  # "default", "A" (all physics random), "B" (motor torque), "C" (less friction)
+    deviation: float = 0.0                 # fraction of the default each case deviates by (0.75 in Tables 3-4)
+    episode_length: int = 1000             # control steps before a time-out
+    action_scale_rad: float = 0.02         # largest joint-target change per control step, per unit action
+    reward: str = "dense"
+    success_tolerance_deg: float = 0.5
+    max_joint_speed_rad_s: float = 50.0    # a state faster than this is a physics blow-up, marked failed
+    scene: SceneConfig = dataclasses.field(default_factory=SceneConfig)
+    physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
+    disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
+
+    def __post_init__(self):
+        check_choice("task", self.task, TASKS)
+        check_choice("shape", self.shape, SHAPE_CHOICES)
+        check_range("target_deg", self.target_deg, 0.0, 180.0, low_inclusive=False)
+        check_choice("direction", self.direction, DIRECTIONS)
+        check_choice("case", self.case, CASES)
+        check_range("deviation", self.deviation, 0.0, 1.0)
+        check_positive_int("episode_length", self.episode_length)
+        check_range("action_scale_rad", self.action_scale_rad, 0.0, 0.5, low_inclusive=False)
+        check_choice("reward", self.reward, REWARDS)
+        check_range("success_tolerance_deg", self.success_tolerance_deg, 0.0, 45.0, low_inclusive=False)
+        check_range("max_joint_speed_rad_s", self.max_joint_speed_rad_s, 0.0, low_inclusive=False)
+        for name, cls in (("scene", SceneConfig), ("physics", PhysicsConfig),
+                          ("disturbance", DisturbanceConfig)):
+            if not isinstance(getattr(self, name), cls):
+                fail(name, getattr(self, name), f"must be a {cls.__name__}")
+
+    @property
+    def target_angle_rad(self) -> float:
+        """Signed goal of the hinge angle: clockwise seen from above is negative about +z."""
+        import math
+        sign = -1.0 if self.direction == "clockwise" else 1.0
+        return sign * math.radians(self.target_deg)
+
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+    def to_json(self) -> str:
+        return to_json(self)
+
+    @classmethod
+    def from_dict(cls, data) -> "ValveConfig":
+        return from_dict(cls, data)
+
+    @classmethod
+    def from_json(cls, text: str) -> "ValveConfig":
+        return from_json(cls, text)
+
+    def replace(self, **changes) -> "ValveConfig":
+        """Copy with changes; dotted keys reach nested fields, e.g. replace(**{'physics.friction': 0.5})."""
+        return replace(self, **changes)
+
+
+def default_config() -> ValveConfig:
+    return ValveConfig()

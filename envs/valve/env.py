@@ -1,0 +1,277 @@
+"""The valve-turning environment on MJX: `reset(rng) -> State` and `step(state, action) -> State`.
+
+It subclasses brax's `Env` and uses brax's `State`, so `brax.training` can train on it
+directly (brax swaps `env.sys` per environment for domain randomization). Everything
+NetAIF, the baselines and the experiments need is in `state.info` under explicit names;
+the observation is one flat vector because brax SAC refuses dicts. This module knows
+nothing of NetAIF.
+
+A physics blow-up (non-finite or runaway state) or a non-finite action marks that
+environment failed: its previous, finite state is kept and `done` is set, so no NaN
+reaches the observation, the reward or any other environment of the batch.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional, Tuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State
+from envs.mjx_import import mjx
+
+from envs.valve import perturbation, randomization, scene
+from envs.valve.config import SHAPES, ValveConfig, default_config
+
+# Flat observation layout: (name, size). Angles in rad, positions in m, in the arm base frame.
+OBSERVATION_FIELDS: Tuple[Tuple[str, int], ...] = (
+    ("arm_qpos_rad", 6),
+    ("arm_qvel_rad_s", 6),
+    ("finger_qpos_m", 2),
+    ("grip_pos_m", 3),
+    ("grip_axis", 3),               # tool z axis (approach direction), unit vector
+    ("observed_handle_pos_m", 3),   # noisy when disturbance.location_noise_m > 0
+    ("observed_valve_axis", 3),
+    ("observed_valve_angle_rad", 1),
+    ("target_angle_rad", 1),        # the goal: given to every method alike
+    ("observed_angle_error_rad", 1),  # target - observed angle
+    ("previous_action", 7),
+)
+OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_FIELDS)
+ACTION_SIZE = 7  # six arm joint-target deltas, then one gripper opening delta (both fingers)
+FINGER_SPEED_M_PER_STEP = 0.002  # gripper opening change per control step at |action| = 1
+
+
+def observation_slice(name: str) -> slice:
+    """Where field `name` of OBSERVATION_FIELDS sits in the flat observation."""
+    start = 0
+    for field, size in OBSERVATION_FIELDS:
+        if field == name:
+            return slice(start, start + size)
+        start += size
+    raise KeyError(f"unknown observation field {name!r}; known: {[f for f, _ in OBSERVATION_FIELDS]}")
+
+
+class ValveEnv(Env):
+    """A Lite6-like arm with a parallel gripper turning a hinged valve to a target angle."""
+
+    def __init__(self, config: Optional[ValveConfig] = None, **overrides):
+        config = config or default_config()
+        if overrides:
+            config = config.replace(**overrides)
+        self.config = config
+        self.mj_model = scene.build_model(config)
+        self.index = scene.ids(self.mj_model)
+        self._handle_z = self.mj_model.geom_pos[self.index["handle_geoms"], 2].copy()
+        # The default model has only this config's handle in reach; "mixed" starts on the
+        # square and gets its per-environment shapes from `randomize`.
+        shape = SHAPES.index(config.shape) if config.shape in SHAPES else 0
+        for i, geom in enumerate(self.index["handle_geoms"]):
+            self.mj_model.geom_pos[geom, 2] = self._handle_z[i] + (i != shape) * scene.PARK_OFFSET_M
+        self.sys = mjx.put_model(self.mj_model)  # brax's randomization wrapper swaps this per env
+        self.grasp_qpos = scene.grasp_qpos(config)
+        self.home_qpos = scene.home_qpos()
+        self._ctrl_low = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 0])
+        self._ctrl_high = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 1])
+
+    # ----- brax Env interface -------------------------------------------------------------
+    @property
+    def observation_size(self) -> int:
+        return OBSERVATION_SIZE
+
+    @property
+    def action_size(self) -> int:
+        return ACTION_SIZE
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    @property
+    def dt(self) -> float:
+        return self.config.scene.ctrl_dt_s
+
+    def reset(self, rng: jax.Array) -> State:
+        return self.reset_with(self.sys, rng)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        return self.step_with(self.sys, state, action)
+
+    # ----- batching helpers ---------------------------------------------------------------
+    def randomize(self, rng: jax.Array, shape_ids: Optional[jax.Array] = None):
+        """(batched model, in_axes) for keys [B, 2]: shapes and the config's case. See randomization.py."""
+        return randomization.randomize(self.sys, rng, self.config, shape_ids)
+
+    def brax_randomization_fn(self):
+        """`randomization_fn(sys, rng)` for brax.training, with this env's config."""
+        return lambda sys, rng: randomization.randomize(sys, rng, self.config)
+
+    # ----- pure core ----------------------------------------------------------------------
+    def shape_id(self, model) -> jax.Array:
+        """Index into SHAPES of the handle that `model` keeps in reach (the others are parked)."""
+        return jnp.argmin(model.geom_pos[self.index["handle_geoms"], 2]).astype(jnp.int32)
+
+    def reset_with(self, model, rng: jax.Array) -> State:
+        """Initial state for one environment of `model`. Deterministic but for the noise keys."""
+        cfg = self.config
+        ix = self.index
+        qpos = jnp.asarray(self.mj_model.qpos0)
+        ctrl = jnp.zeros(self.mj_model.nu)
+        if cfg.task == "turn":  # the paper's simplified task: the gripper is already closed on the handle
+            arm_q = jnp.asarray(self.grasp_qpos)
+            finger_q = cfg.scene.handle_half_width_m
+            finger_ctrl = scene.CLOSED_FINGER_CTRL
+        else:
+            arm_q = jnp.asarray(self.home_qpos)
+            finger_q = cfg.scene.finger_open_m
+            finger_ctrl = cfg.scene.finger_open_m
+        qpos = qpos.at[ix["arm_qpos"]].set(arm_q).at[ix["finger_qpos"]].set(finger_q)
+        ctrl = ctrl.at[ix["arm_actuators"]].set(arm_q).at[ix["finger_actuators"]].set(finger_ctrl)
+        data = mjx.make_data(model)
+        data = data.replace(qpos=qpos, ctrl=ctrl,
+                            mocap_pos=jnp.asarray(self.mj_model.body_pos[None, self._valve_base_body()]),
+                            mocap_quat=jnp.asarray(self.mj_model.body_quat[None, self._valve_base_body()]))
+        data = mjx.forward(model, data)
+        rng, obs_key = jax.random.split(rng)
+        info = {
+            "rng": rng,
+            "time_s": jnp.zeros(()),
+            "shape_id": self.shape_id(model),
+            "target_angle_rad": jnp.asarray(cfg.target_angle_rad, dtype=jnp.float32),
+            "failed": jnp.zeros(()),
+            "motion": perturbation.init_motion(),
+            "previous_action": jnp.zeros(ACTION_SIZE),
+        }
+        info.update(self._measure(data, obs_key, info["target_angle_rad"]))
+        zero = jnp.zeros(())
+        metrics = self._metrics(info, zero, zero, zero)
+        return State(pipeline_state=data, obs=self._observation(data, info), reward=zero,
+                     done=zero, metrics=metrics, info=info)
+
+    def step_with(self, model, state: State, action: jax.Array) -> State:
+        """One control step (ctrl_dt) of `scene.n_substeps` physics steps for one environment."""
+        cfg = self.config
+        ix = self.index
+        data_before = state.pipeline_state
+        info = dict(state.info)
+        action_finite = jnp.all(jnp.isfinite(action))
+        action = jnp.where(jnp.isfinite(action), jnp.clip(action, -1.0, 1.0), 0.0)
+
+        ctrl = data_before.ctrl
+        ctrl = ctrl.at[ix["arm_actuators"]].add(cfg.action_scale_rad * action[:6])
+        ctrl = ctrl.at[ix["finger_actuators"]].add(FINGER_SPEED_M_PER_STEP * action[6])
+        ctrl = jnp.clip(ctrl, self._ctrl_low, self._ctrl_high)
+        data = data_before.replace(ctrl=ctrl)
+
+        rng, motion_key, obs_key = jax.random.split(info["rng"], 3)
+        time_s = info["time_s"] + cfg.scene.ctrl_dt_s
+        if cfg.disturbance.moves_valve:  # static: scenes without motion pay nothing for it
+            motion, offset_m, tilt_rad = perturbation.step_motion(
+                info["motion"], motion_key, time_s, cfg.scene.ctrl_dt_s, cfg.disturbance)
+            base = self._valve_base_body()
+            data = data.replace(
+                mocap_pos=(jnp.asarray(self.mj_model.body_pos[base]) + offset_m)[None],
+                mocap_quat=perturbation.tilt_quat(tilt_rad)[None])
+            info["motion"] = motion
+
+        data = jax.lax.fori_loop(0, cfg.scene.n_substeps, lambda _, d: mjx.step(model, d), data)
+
+        qvel_ok = jnp.all(jnp.abs(data.qvel) < cfg.max_joint_speed_rad_s)
+        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        failed_now = ~(finite & qvel_ok & action_finite)
+        # `done` stays set in an un-reset rollout (NetAIF), and brax's AutoReset clears it.
+        frozen = failed_now | (state.done > 0)
+        data = jax.tree_util.tree_map(lambda new, old: jnp.where(frozen, old, new), data, data_before)
+
+        info["rng"] = rng
+        info["time_s"] = time_s
+        info["failed"] = jnp.maximum(info["failed"], failed_now.astype(jnp.float32))
+        info["previous_action"] = action
+        info.update(self._measure(data, obs_key, info["target_angle_rad"]))
+        reward, angle_term, effort_term = self._reward(info, action)
+        reward = jnp.where(frozen, 0.0, reward)
+        done = jnp.maximum(state.done, failed_now.astype(jnp.float32))
+        metrics = self._metrics(info, angle_term, effort_term, failed_now.astype(jnp.float32))
+        return state.replace(pipeline_state=data, obs=self._observation(data, info), reward=reward,
+                             done=done, metrics=metrics, info=info)
+
+    # ----- pieces -------------------------------------------------------------------------
+    def _valve_base_body(self) -> int:
+        import mujoco
+        return mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, "valve_base")
+
+    def _measure(self, data, obs_key, target_angle_rad) -> dict:
+        """True and observed task quantities for one environment (what info carries)."""
+        ix = self.index
+        valve_angle = data.qpos[ix["valve_qpos"]]
+        handle_pos = data.site_xpos[ix["handle_site"]]
+        valve_axis = data.xmat[ix["valve_body"]][:, 2]
+        obs_pos, obs_angle, obs_axis = perturbation.observe(
+            obs_key, handle_pos, valve_angle, valve_axis, self.config.disturbance)
+        grip_mat = data.site_xmat[ix["grip_site"]]
+        return {
+            "valve_angle_rad": valve_angle,
+            "angle_error_deg": jnp.degrees(target_angle_rad - valve_angle),
+            "handle_pos_m": handle_pos,
+            "valve_axis": valve_axis,
+            "grip_pos_m": data.site_xpos[ix["grip_site"]],
+            "grip_mat": grip_mat,
+            "finger_qpos_m": data.qpos[ix["finger_qpos"]],
+            "observed_handle_pos_m": obs_pos,
+            "observed_valve_angle_rad": obs_angle,
+            "observed_valve_axis": obs_axis,
+        }
+
+    def _observation(self, data, info) -> jax.Array:
+        ix = self.index
+        obs = jnp.concatenate([
+            data.qpos[ix["arm_qpos"]],
+            data.qvel[ix["arm_qvel"]],
+            info["finger_qpos_m"],
+            info["grip_pos_m"],
+            info["grip_mat"][:, 2],
+            info["observed_handle_pos_m"],
+            info["observed_valve_axis"],
+            info["observed_valve_angle_rad"][None],
+            info["target_angle_rad"][None],
+            (info["target_angle_rad"] - info["observed_valve_angle_rad"])[None],
+            info["previous_action"],
+        ])
+        return jnp.where(jnp.isfinite(obs), obs, 0.0)
+
+    def _reward(self, info, action):
+        """Dense: -|angle error| / |target| - effort (and, for `full`, - reach distance).
+
+        Sparse (FetchReach-style, as in the paper's RL runs): -1 per step until within tolerance.
+        """
+        cfg = self.config
+        error_deg = jnp.abs(info["angle_error_deg"])
+        effort = 1e-3 * jnp.sum(action ** 2)
+        if cfg.reward == "sparse":
+            angle_term = -(error_deg > cfg.success_tolerance_deg).astype(jnp.float32)
+            return angle_term, angle_term, jnp.zeros(())
+        angle_term = -error_deg / cfg.target_deg
+        reward = angle_term - effort
+        if cfg.task == "full":
+            reward = reward - 5.0 * jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"])
+        return reward, angle_term, -effort
+
+    def _metrics(self, info, angle_term, effort_term, failed_now) -> dict:
+        error_deg = jnp.abs(info["angle_error_deg"])
+        return {
+            "angle_error_deg": error_deg,
+            "success": (error_deg < self.config.success_tolerance_deg).astype(jnp.float32),
+            "grip_distance_m": jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"]),
+            "reward_angle": jnp.asarray(angle_term, jnp.float32),
+            "reward_effort": jnp.asarray(effort_term, jnp.float32),
+            "failed": failed_now,
+        }
+
+
+def batched(env: ValveEnv, models, in_axes):
+    """(reset(keys [B]) -> State[B], step(State[B], actions [B, 7]) -> State[B]) over per-env models."""
+    reset = jax.vmap(env.reset_with, in_axes=(in_axes, 0))
+    step = jax.vmap(env.step_with, in_axes=(in_axes, 0, 0))
+    return (lambda keys: reset(models, keys)), (lambda states, actions: step(models, states, actions))

@@ -1,0 +1,69 @@
+"""Valve motion and sensor noise (paper Tables 5-6), as pure per-environment JAX functions.
+
+The valve base is a mocap body: its pose is set before each control step from the
+disturbance state, so the whole valve (hinge, handle) moves and the grasp must follow.
+Sensor noise corrupts only what a controller observes, never the physics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+
+from envs.valve.config import DisturbanceConfig
+
+RAMP_S = 2.0  # circular motions fade in over this time, so that t = 0 matches the grasp pose
+
+
+def init_motion() -> dict:
+    """Disturbance state of one environment: random-walk offsets (location m [3], tilt rad [2])."""
+    return {"walk_location_m": jnp.zeros(3), "walk_tilt_rad": jnp.zeros(2)}
+
+
+def _unit(v: jax.Array) -> jax.Array:
+    return v / jnp.maximum(jnp.linalg.norm(v), 1e-9)
+
+
+def step_motion(motion: dict, rng: jax.Array, time_s: jax.Array, dt_s: float,
+                cfg: DisturbanceConfig):
+    """Advances the valve motion by dt. Returns (new motion state, location offset m [3], tilt rad [2]).
+
+    Circular motions run on a circle of radius = amplitude that passes through the start pose;
+    random walks move `speed * dt` per step in a fresh random direction.
+    """
+    k_loc, k_tilt = jax.random.split(rng)
+    walk_loc = motion["walk_location_m"] + cfg.location_walk_speed_m_s * dt_s * _unit(
+        jax.random.normal(k_loc, (3,)))
+    walk_tilt = motion["walk_tilt_rad"] + math.radians(cfg.orientation_walk_speed_deg_s) * dt_s * _unit(
+        jax.random.normal(k_tilt, (2,)))
+    omega = 2.0 * math.pi * cfg.circle_frequency_hz
+    ramp = jnp.clip(time_s / RAMP_S, 0.0, 1.0)
+    circle = jnp.stack([jnp.cos(omega * time_s) - 1.0, jnp.sin(omega * time_s)])
+    loc = walk_loc + jnp.concatenate([cfg.location_circle_amplitude_m * ramp * circle, jnp.zeros(1)])
+    tilt = walk_tilt + math.radians(cfg.orientation_circle_amplitude_deg) * ramp * jnp.stack(
+        [jnp.sin(omega * time_s), 1.0 - jnp.cos(omega * time_s)])
+    return {"walk_location_m": walk_loc, "walk_tilt_rad": walk_tilt}, loc, tilt
+
+
+def tilt_quat(tilt_rad: jax.Array) -> jax.Array:
+    """Unit quaternion (w, x, y, z) of a rotation by the vector (tilt_x, tilt_y, 0)."""
+    rotvec = jnp.concatenate([tilt_rad, jnp.zeros(1)])
+    angle = jnp.linalg.norm(rotvec)
+    axis = rotvec / jnp.maximum(angle, 1e-12)
+    return jnp.concatenate([jnp.cos(angle / 2)[None], jnp.sin(angle / 2) * axis])
+
+
+def observe(rng: jax.Array, handle_pos_m: jax.Array, valve_angle_rad: jax.Array,
+            valve_axis: jax.Array, cfg: DisturbanceConfig):
+    """Sensor model: Gaussian noise on the observed handle position, valve angle and axis.
+
+    Returns (observed handle position m [3], observed angle rad [], observed unit axis [3]).
+    """
+    k_pos, k_ang, k_axis = jax.random.split(rng, 3)
+    sigma_rad = math.radians(cfg.orientation_noise_deg)
+    pos = handle_pos_m + cfg.location_noise_m * jax.random.normal(k_pos, (3,))
+    angle = valve_angle_rad + sigma_rad * jax.random.normal(k_ang)
+    axis = _unit(valve_axis + sigma_rad * jax.random.normal(k_axis, (3,)))
+    return pos, angle, axis
