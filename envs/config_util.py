@@ -100,4 +100,6 @@ def replace(config: T, **changes: Any) -> T:
                  + ", ".join(sorted(names)))
     for head, sub in nested.items():
         flat[head] = replace(getattr(config, head), **sub)
+    # JSON and YAML give lists where the config holds tuples.
+    flat = {k: tuple(v) if isinstance(v, list) else v for k, v in flat.items()}
     return dataclasses.replace(config, **flat)

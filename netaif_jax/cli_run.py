@@ -1,5 +1,144 @@
-"""Subcommands of `netaif` beyond the env checks (run, and later baseline, sweep, export)."""
+"""`netaif run`: a NetAIF batch on the valve env, with progress, summary.json and per_env.parquet."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+
+def _parse_value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def run_config_from_args(args):
+    """The fully resolved RunConfig of the command line (validated, nothing compiled yet)."""
+    from netaif_jax.config import RunConfig
+    base = RunConfig()
+    if args.config:
+        with open(args.config) as f:
+            base = RunConfig.from_dict(json.load(f))
+    shape = "mixed" if args.shape == "all" else args.shape
+    changes = {}
+    for flag, field in (("task", "env.task"), ("case", "env.case"), ("deviation", "env.deviation"),
+                        ("target_deg", "env.target_deg"), ("envs", "envs"), ("iterations", "iterations"),
+                        ("seed", "seed"), ("chunk", "chunk")):
+        value = getattr(args, flag)
+        if value is not None:
+            changes[field] = value
+    if args.shape is not None:
+        changes["env.shape"] = shape
+    for assignment in args.set or []:
+        key, sep, value = assignment.partition("=")
+        if not sep:
+            from envs.config_util import fail
+            fail(assignment, assignment, "--set takes KEY=VALUE, e.g. network.threshold=0.3")
+        changes[key] = _parse_value(value)
+    return base.replace(**changes)
+
+
+def cmd_run(args) -> int:
+    run = run_config_from_args(args)
+    from netaif_jax import runtime
+    runtime.configure()
+    import jax
+    import numpy as np
+    import pandas as pd
+    from tqdm import tqdm
+    from envs.valve.config import SHAPES
+    from netaif_jax import metrics, rollout
+
+    experiment = rollout.Experiment(run)  # validates topology and devices before compiling
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "config.json"), "w") as f:
+        f.write(run.to_json())
+    print(f"netaif run: {run.envs} envs x {run.iterations} iterations, shape={run.env.shape}, "
+          f"task={run.env.task}, case={run.env.case} (compiling...)", file=sys.stderr)
+    progress = tqdm(total=run.iterations, desc="iterations", unit="it", file=sys.stderr,
+                    disable=args.quiet)
+    result = rollout.run_chunks(experiment, jax.random.PRNGKey(run.seed), progress=progress)
+    progress.close()
+
+    summary = {"config": run.to_dict(), "method": "netaif"}
+    summary.update(metrics.summarize(result["final_error_deg"], result["converged"],
+                                     result["iterations_to_convergence"], run.env.target_deg,
+                                     result["failed"]))
+    split = metrics.by_shape(result["shape_id"], final_error_deg=result["final_error_deg"],
+                             converged=result["converged"],
+                             iterations_to_convergence=result["iterations_to_convergence"],
+                             failed=result["failed"])
+    summary["per_shape"] = {shape: metrics.summarize(v["final_error_deg"], v["converged"],
+                                                     v["iterations_to_convergence"], run.env.target_deg,
+                                                     v["failed"]) for shape, v in split.items()}
+    summary["network"] = experiment.topology.counts()
+    summary["flops"] = {
+        "estimate": "XLA cost analysis, pre-fusion, one scan body times iterations",
+        "network_per_iteration": result["flops_network_per_iteration"],
+        "network_and_physics_per_iteration": result["flops_total_per_iteration"],
+        "per_iteration": result["flops_network_per_iteration"],
+        "total": result["flops_network_per_iteration"] * run.iterations,
+        "total_with_physics": result["flops_total_per_iteration"] * run.iterations,
+    }
+    summary["wall_s"] = result["wall_s"]
+    summary["compile_s"] = result["compile_s"]
+    summary["env_steps_per_s"] = run.envs * run.iterations / max(result["wall_s"], 1e-9)
+    summary["physics_steps_per_s"] = summary["env_steps_per_s"] * run.env.scene.n_substeps
+    summary["device"] = jax.devices()[0].device_kind
+    summary["jax_version"] = jax.__version__
+    with open(os.path.join(args.out, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=2, sort_keys=True)
+    per_env = pd.DataFrame({
+        "env": np.arange(run.envs),
+        "shape": [SHAPES[i] for i in result["shape_id"]],
+        "final_error_deg": result["final_error_deg"],
+        "converged": result["converged"],
+        "iterations_to_convergence": result["iterations_to_convergence"],
+        "resets_total": result["resets_total"],
+        "failed": result["failed"],
+    })
+    per_env.to_parquet(os.path.join(args.out, "per_env.parquet"), index=False)
+    if args.json:
+        print(json.dumps(summary, indent=2, sort_keys=True))
+    else:
+        print(format_table(summary))
+    return 0
+
+
+def format_table(summary: dict) -> str:
+    rows = [("all", summary)] + list(summary.get("per_shape", {}).items())
+    lines = [f"{'shape':<9}{'envs':>6}{'median err':>12}{'p95 err':>10}{'accuracy':>10}"
+             f"{'converged':>11}{'iters (median)':>16}"]
+    for name, s in rows:
+        it = s["iterations_to_convergence"]["median"]
+        lines.append(f"{name:<9}{s['envs']:>6}{s['final_error_deg']['median']:>11.3f}°"
+                     f"{s['final_error_deg']['p95']:>9.3f}°{s['accuracy_pct']:>9.2f}%"
+                     f"{100 * s['converged_fraction']:>10.1f}%{('-' if it is None else f'{it:.0f}'):>16}")
+    net = summary["network"]
+    lines.append(f"network: {net['nodes']} nodes, {net['connections']} connections, {net['bytes']} bytes; "
+                 f"wall {summary['wall_s']:.1f} s (+{summary['compile_s']:.1f} s compile), "
+                 f"{summary['env_steps_per_s']:.0f} env steps/s on {summary['device']}")
+    return "\n".join(lines)
 
 
 def add_commands(sub) -> None:
-    return None
+    run = sub.add_parser("run", help="run a batch of NetAIF networks on the valve env")
+    run.add_argument("--shape", default=None, help="square, triangle, circle, mixed or all (= mixed)")
+    run.add_argument("--task", default=None, help="turn or full")
+    run.add_argument("--envs", type=int, default=None)
+    run.add_argument("--iterations", type=int, default=None)
+    run.add_argument("--seed", type=int, default=None)
+    run.add_argument("--case", default=None)
+    run.add_argument("--deviation", type=float, default=None)
+    run.add_argument("--target-deg", dest="target_deg", type=float, default=None)
+    run.add_argument("--chunk", type=int, default=None, help="iterations per compiled call")
+    run.add_argument("--config", default=None, help="a RunConfig JSON (e.g. a sweep's best) to start from")
+    run.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override any field, e.g. --set network.threshold=0.3")
+    run.add_argument("--out", default="runs/latest")
+    run.add_argument("--json", action="store_true")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=cmd_run)

@@ -197,6 +197,14 @@ class ValveEnv(Env):
         return state.replace(pipeline_state=data, obs=self._observation(data, info), reward=reward,
                              done=done, metrics=metrics, info=info)
 
+    def grip_jacobian(self, model, data) -> jax.Array:
+        """Jacobian [6, 6] of the grip site (rows: linear m, angular rad; columns: arm joints)."""
+        import mujoco
+        gripper_body = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, "gripper")
+        jac_pos, jac_rot = mjx.jac(model, data, data.site_xpos[self.index["grip_site"]], gripper_body)
+        dofs = self.index["arm_qvel"]
+        return jnp.concatenate([jac_pos[dofs].T, jac_rot[dofs].T], axis=0)
+
     # ----- pieces -------------------------------------------------------------------------
     def _valve_base_body(self) -> int:
         import mujoco

@@ -1,0 +1,183 @@
+"""Configs of the NetAIF engine: the network, the control law and a whole run, each one frozen
+dataclass that validates itself on construction and round-trips to JSON.
+
+Every choice the paper leaves open (what a weight's "associated signal" is, the threshold
+and its test interval, the new-weight distribution, output mapping, Ashby's essential
+variable test) is a named field here, so a run's summary records exactly what it used.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Tuple
+
+from envs.config_util import (check_choice, check_positive_int, check_range, fail, from_dict,
+                              from_json, replace, to_dict, to_json)
+from envs.valve.config import ValveConfig
+
+SIGNAL_RULES = ("carried", "presynaptic", "postsynaptic")
+WEIGHT_DISTRIBUTIONS = ("uniform", "gaussian", "uniselector")
+OUTPUT_MAPPINGS = ("clip", "tanh", "none")
+ESSENTIAL_TESTS = ("none", "network", "channel")
+
+
+class _Config:
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+    def to_json(self) -> str:
+        return to_json(self)
+
+    @classmethod
+    def from_dict(cls, data):
+        return from_dict(cls, data)
+
+    @classmethod
+    def from_json(cls, text: str):
+        return from_json(cls, text)
+
+    def replace(self, **changes):
+        return replace(self, **changes)
+
+
+@dataclasses.dataclass(frozen=True)
+class NetworkConfig(_Config):
+    """Topology and the open choices of Algorithm 1.
+
+    signal_rule, the "associated signal" of a weight w from node i to node j:
+      carried: |w * x_i|, the signal the weight carries (Algorithm 1 read literally);
+      presynaptic: |x_i|; postsynaptic: |x_j| at the previous step (Ashby: a unit out of
+      bounds steps all its input weights).
+    test_interval: after a weight is redrawn it is not tested again for this many
+      iterations (Ashby's uniselector waits); 0 tests every iteration.
+    essential_test: Ashby's essential-variable test on top of Algorithm 1. Every
+      essential_interval iterations, if |error| has not shrunk by essential_shrink and is
+      still above essential_floor: "network" redraws every weight; "channel" redraws the
+      weights leaving that error input and entering the matching output.
+    """
+
+    hidden_widths: Tuple[int, ...] = (28, 28)
+    strides: Tuple[int, ...] = (7, 7, 7)     # input->h1, h1->h2, ..., hL->output
+    feedback: bool = True                    # backward links between hidden layers + recurrence within
+    padded_hidden: int = 0                   # pad the hidden block to this many nodes (0: exact)
+    signal_rule: str = "carried"
+    threshold: float = 0.5
+    test_interval: int = 0
+    weight_distribution: str = "uniform"
+    weight_scale: float = 1.0                # U(-s, s), N(0, s^2) or a uniselector table within [-s, s]
+    uniselector_positions: int = 25
+    output_gain: float = 1.0
+    output_mapping: str = "clip"             # motor command = clip/tanh(gain * output) in [-1, 1]
+    hidden_clip: float = 10.0                # bound on hidden signals (0: none, the literal linear net)
+    essential_test: str = "channel"
+    essential_interval: int = 40
+    essential_shrink: float = 0.1
+    essential_floor: float = 0.01            # errors below this count as fine (control-law units)
+
+    def __post_init__(self):
+        if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:
+            fail("network.hidden_widths", self.hidden_widths,
+                 "needs at least one hidden layer (a non-empty list of widths)")
+        for k, width in enumerate(self.hidden_widths):
+            check_positive_int(f"network.hidden_widths[{k}]", width)
+        if not isinstance(self.strides, tuple) or len(self.strides) != len(self.hidden_widths) + 1:
+            fail("network.strides", self.strides,
+                 f"needs one stride per connection: {len(self.hidden_widths) + 1} for "
+                 f"{len(self.hidden_widths)} hidden layers (input->h1, ..., hL->output)")
+        for k, stride in enumerate(self.strides):
+            check_positive_int(f"network.strides[{k}]", stride)
+        if not isinstance(self.feedback, bool):
+            fail("network.feedback", self.feedback, "must be true or false")
+        if self.padded_hidden and self.padded_hidden < sum(self.hidden_widths):
+            fail("network.padded_hidden", self.padded_hidden,
+                 f"must be 0 or at least the hidden node count {sum(self.hidden_widths)}")
+        check_choice("network.signal_rule", self.signal_rule, SIGNAL_RULES)
+        check_range("network.threshold", self.threshold, 0.0, low_inclusive=False)
+        check_positive_int("network.test_interval", self.test_interval, minimum=0)
+        check_choice("network.weight_distribution", self.weight_distribution, WEIGHT_DISTRIBUTIONS)
+        check_range("network.weight_scale", self.weight_scale, 0.0, low_inclusive=False)
+        check_positive_int("network.uniselector_positions", self.uniselector_positions, minimum=2)
+        check_range("network.output_gain", self.output_gain, 0.0, low_inclusive=False)
+        check_choice("network.output_mapping", self.output_mapping, OUTPUT_MAPPINGS)
+        check_range("network.hidden_clip", self.hidden_clip, 0.0)
+        check_choice("network.essential_test", self.essential_test, ESSENTIAL_TESTS)
+        check_positive_int("network.essential_interval", self.essential_interval)
+        check_range("network.essential_shrink", self.essential_shrink, 0.0, 1.0)
+        check_range("network.essential_floor", self.essential_floor, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlLawConfig(_Config):
+    """Gains and switching thresholds of the task control laws (control_laws.py).
+
+    The control law is the only task knowledge NetAIF gets: it turns the observed state
+    into desired-minus-current errors, one per action channel. The same error vector
+    drives the PD baseline, and RL agents observe the same goal (target angle and error).
+    """
+
+    angle_gain: float = 1.0          # scales the valve angle error (rad)
+    position_gain: float = 1.0       # scales the grip-to-handle position error (m) before IK
+    damping: float = 0.05            # damped least squares regulariser of the arm Jacobian
+    gripper_gain: float = 20.0       # scales the gripper opening error (m)
+    approach_height_m: float = 0.06  # full task: pre-grasp point above the handle
+    reach_tolerance_m: float = 0.005
+    align_tolerance_deg: float = 3.0
+
+    def __post_init__(self):
+        for name in ("angle_gain", "position_gain", "gripper_gain"):
+            check_range(f"control_law.{name}", getattr(self, name), 0.0, low_inclusive=False)
+        check_range("control_law.damping", self.damping, 0.0)
+        check_range("control_law.approach_height_m", self.approach_height_m, 0.0, 0.3)
+        check_range("control_law.reach_tolerance_m", self.reach_tolerance_m, 0.0, low_inclusive=False)
+        check_range("control_law.align_tolerance_deg", self.align_tolerance_deg, 0.0, low_inclusive=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig(_Config):
+    """One NetAIF experiment: env, network, control law, batch and budget."""
+
+    env: ValveConfig = dataclasses.field(default_factory=ValveConfig)
+    network: NetworkConfig = dataclasses.field(default_factory=NetworkConfig)
+    control_law: ControlLawConfig = dataclasses.field(default_factory=ControlLawConfig)
+    envs: int = 12
+    iterations: int = 2000
+    seed: int = 0
+    tolerance_deg: float = 0.5        # converged: inside this error, and staying there
+    chunk: int = 100                  # iterations per compiled call (progress bar granularity)
+    trace_every: int = 20             # keep every n-th iteration of the error trace (0: none)
+    devices: int = 0                  # shard envs over this many local devices (0: all there are)
+
+    def __post_init__(self):
+        for name, cls in (("env", ValveConfig), ("network", NetworkConfig), ("control_law", ControlLawConfig)):
+            if not isinstance(getattr(self, name), cls):
+                fail(name, getattr(self, name), f"must be a {cls.__name__}")
+        check_positive_int("envs", self.envs)
+        check_positive_int("iterations", self.iterations)
+        check_positive_int("seed", self.seed, minimum=0)
+        check_range("tolerance_deg", self.tolerance_deg, 0.0, low_inclusive=False)
+        check_positive_int("chunk", self.chunk)
+        check_positive_int("trace_every", self.trace_every, minimum=0)
+        check_positive_int("devices", self.devices, minimum=0)
+
+
+def n_channels() -> int:
+    """Error (= action) channels of the valve task: six arm joints and the gripper."""
+    from envs.valve.env import ACTION_SIZE
+    return ACTION_SIZE
+
+
+def validate_topology(network: NetworkConfig, n_inputs: int, n_outputs: int) -> None:
+    """Strides must fit the layers they connect: no node may be left without a link."""
+    sizes = (n_inputs,) + tuple(network.hidden_widths) + (n_outputs,)
+    for k, stride in enumerate(network.strides):
+        smallest = min(sizes[k], sizes[k + 1])
+        if stride > smallest:
+            fail(f"network.strides[{k}]", stride,
+                 f"must be <= {smallest}, the smaller of the layers it connects "
+                 f"({sizes[k]} -> {sizes[k + 1]} nodes)")
+
+
+def validate_devices(run: RunConfig, n_devices: int) -> None:
+    if run.envs % n_devices:
+        fail("envs", run.envs, f"must be divisible by the device count {n_devices}")
+

@@ -1,0 +1,92 @@
+"""Task control laws: the only task knowledge NetAIF gets (paper 2.1).
+
+A control law maps the observed env state to a prediction error, desired minus current,
+with one component per action channel: the six arm joints and the gripper. Task-space
+sub-goals (put the grip site on the handle, keep the tool axis down the valve axis, turn
+by the remaining angle) become joint-space errors through a damped least-squares step of
+the grip-site Jacobian. Laws read only *observed* quantities (noisy under sensor noise)
+plus the robot's own joint state, and the goal: exactly what every other method gets.
+
+The same error vector drives the PD baseline, and the RL agents observe the same goal
+(target angle and angle error are in the observation), so comparisons stay fair.
+"""
+
+from __future__ import annotations
+
+from typing import Tuple
+
+import jax
+import jax.numpy as jnp
+
+from netaif_jax.config import ControlLawConfig
+
+PHASES = ("reach", "descend", "grasp", "turn")  # sub-goals of the full task, in order
+
+
+def _ik_step(env, model, env_state, position_error_m, rotation_error_rad, law: ControlLawConfig):
+    """Joint-space change [6] that reduces a task-space error (damped least squares)."""
+    jacobian = env.grip_jacobian(model, env_state.pipeline_state)
+    task_error = jnp.concatenate([law.position_gain * position_error_m, rotation_error_rad])
+    gram = jacobian @ jacobian.T + law.damping ** 2 * jnp.eye(6)
+    return jacobian.T @ jnp.linalg.solve(gram, task_error)
+
+
+def _alignment(info) -> jax.Array:
+    """Rotation vector [3] taking the tool axis onto the observed valve axis (pointing in)."""
+    tool_axis = info["grip_mat"][:, 2]
+    return jnp.cross(tool_axis, -info["observed_valve_axis"])
+
+
+def _gripper_error(env, env_state, target_opening_m: float, law: ControlLawConfig) -> jax.Array:
+    ctrl = env_state.pipeline_state.ctrl[env.index["finger_actuators"]].mean()
+    return law.gripper_gain * (target_opening_m - ctrl)
+
+
+def init_law_state() -> jax.Array:
+    """Law state of one env: the sub-goal index (int32); `turn` stays in its last phase."""
+    return jnp.zeros((), jnp.int32)
+
+
+def turn_error(env, model, env_state, law: ControlLawConfig) -> jax.Array:
+    """Turn task: [dq_1..dq_6, gripper] that holds the grasp aligned and turns by the angle error."""
+    info = env_state.info
+    angle_error = info["target_angle_rad"] - info["observed_valve_angle_rad"]
+    twist = law.angle_gain * angle_error * info["observed_valve_axis"]
+    position_error = info["observed_handle_pos_m"] - info["grip_pos_m"]
+    dq = _ik_step(env, model, env_state, position_error, _alignment(info) + twist, law)
+    return jnp.concatenate([dq, _gripper_error(env, env_state, 0.0, law)[None]])
+
+
+def full_error(env, model, env_state, phase: jax.Array, law: ControlLawConfig) -> Tuple[jax.Array, jax.Array]:
+    """Full task: reach above the handle, descend, grasp, then turn. Returns (error [7], phase)."""
+    info = env_state.info
+    s = env.config.scene
+    axis = info["observed_valve_axis"]
+    above = info["observed_handle_pos_m"] + law.approach_height_m * axis
+    to_above = above - info["grip_pos_m"]
+    to_handle = info["observed_handle_pos_m"] - info["grip_pos_m"]
+    misalignment_deg = jnp.degrees(jnp.linalg.norm(_alignment(info)))
+    opening = info["finger_qpos_m"].mean()
+    # Monotone switching: each sub-goal hands over once its condition holds.
+    reached = (jnp.linalg.norm(to_above) < law.reach_tolerance_m) & (misalignment_deg < law.align_tolerance_deg)
+    descended = jnp.linalg.norm(to_handle) < law.reach_tolerance_m
+    closed = opening < s.handle_half_width_m + 0.002
+    phase = jnp.where((phase == 0) & reached, 1, phase)
+    phase = jnp.where((phase == 1) & descended, 2, phase)
+    phase = jnp.where((phase == 2) & closed, 3, phase)
+
+    turning = phase == 3
+    position_error = jnp.where(phase == 0, to_above, to_handle)
+    angle_error = info["target_angle_rad"] - info["observed_valve_angle_rad"]
+    rotation = _alignment(info) + jnp.where(turning, law.angle_gain * angle_error, 0.0) * axis
+    dq = _ik_step(env, model, env_state, position_error, rotation, law)
+    grip_target = jnp.where(phase >= 2, 0.0, s.finger_open_m)
+    gripper = _gripper_error(env, env_state, grip_target, law)
+    return jnp.concatenate([dq, gripper[None]]), phase
+
+
+def error(env, model, env_state, law_state: jax.Array, law: ControlLawConfig):
+    """Prediction error [7] and new law state for the env's task."""
+    if env.config.task == "turn":
+        return turn_error(env, model, env_state, law), jnp.full_like(law_state, len(PHASES) - 1)
+    return full_error(env, model, env_state, law_state, law)

@@ -1,0 +1,225 @@
+"""NetAIF's network: params and state as pytree dataclasses, and Algorithm 1's pure step.
+
+Shapes are for one network; every function vmaps over a leading batch axis B unchanged.
+Numeric hyperparameters (threshold, scales, gains) live in `NetworkParams` as arrays, so a
+sweep can vmap over them; categorical choices (`Choices`) are static and pick the program.
+This module must stay free of env knowledge: its input is an error vector, its output a
+motor command in [-1, 1].
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Tuple
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from netaif_jax.config import NetworkConfig
+from netaif_jax.topology import Topology
+
+
+class Choices(NamedTuple):
+    """The static (program-defining) options of a NetworkConfig."""
+
+    signal_rule: str
+    weight_distribution: str
+    output_mapping: str
+    essential_test: str
+    uniselector_positions: int
+
+    @classmethod
+    def of(cls, config: NetworkConfig) -> "Choices":
+        return cls(config.signal_rule, config.weight_distribution, config.output_mapping,
+                   config.essential_test, config.uniselector_positions)
+
+
+@struct.dataclass
+class NetworkParams:
+    """Fixed during a run. Masks: mask_ih [I, H], mask_hh [H, H], mask_ho [H, O] (0/1)."""
+
+    mask_ih: jax.Array
+    mask_hh: jax.Array
+    mask_ho: jax.Array
+    threshold: jax.Array          # []
+    weight_scale: jax.Array       # []
+    output_gain: jax.Array        # []
+    hidden_clip: jax.Array        # [] (0: unbounded)
+    test_interval: jax.Array      # [] int32
+    essential_interval: jax.Array  # [] int32
+    essential_shrink: jax.Array   # []
+    essential_floor: jax.Array    # []
+    uniselector_table: jax.Array  # [U] values a uniselector steps through
+
+
+@struct.dataclass
+class NetworkState:
+    """Everything that changes: the weights themselves (redrawn by resets), signals, clocks."""
+
+    w_ih: jax.Array               # [I, H]
+    w_hh: jax.Array               # [H, H]
+    w_ho: jax.Array               # [H, O]
+    position_ih: jax.Array        # int32, uniselector positions (unused by other distributions)
+    position_hh: jax.Array
+    position_ho: jax.Array
+    refractory_ih: jax.Array      # int32 iterations until a weight may be tested again
+    refractory_hh: jax.Array
+    refractory_ho: jax.Array
+    hidden: jax.Array             # [H] hidden signals of the previous iteration
+    output: jax.Array             # [O] outputs of the previous iteration
+    essential_reference: jax.Array  # [I] |error| at the last essential-variable check
+    iteration: jax.Array          # [] int32
+    key: jax.Array                # this network's own PRNG key; step t uses fold_in(key, t)
+    resets_total: jax.Array       # [] int32, weights redrawn so far
+    resets_last: jax.Array        # [] int32, weights redrawn at the last iteration
+
+
+def make_params(config: NetworkConfig, topology: Topology, key: jax.Array) -> NetworkParams:
+    """Params of one network; `key` only draws the uniselector table."""
+    table = jax.random.uniform(key, (config.uniselector_positions,), minval=-config.weight_scale,
+                               maxval=config.weight_scale)
+    f32 = lambda v: jnp.asarray(v, jnp.float32)
+    return NetworkParams(
+        mask_ih=jnp.asarray(topology.input_hidden), mask_hh=jnp.asarray(topology.hidden_hidden),
+        mask_ho=jnp.asarray(topology.hidden_output), threshold=f32(config.threshold),
+        weight_scale=f32(config.weight_scale), output_gain=f32(config.output_gain),
+        hidden_clip=f32(config.hidden_clip), test_interval=jnp.asarray(config.test_interval, jnp.int32),
+        essential_interval=jnp.asarray(config.essential_interval, jnp.int32),
+        essential_shrink=f32(config.essential_shrink), essential_floor=f32(config.essential_floor),
+        uniselector_table=table)
+
+
+def new_weight_value(key: jax.Array, shape: Tuple[int, ...], params: NetworkParams,
+                     positions: jax.Array, choices: Choices) -> Tuple[jax.Array, jax.Array]:
+    """Candidate new weights of `shape` (and the uniselector positions they come from).
+
+    uniform: U(-s, s); gaussian: N(0, s^2); uniselector: each weight steps to the next
+    position of its network's fixed random table (Ashby's stepping switch).
+    """
+    if choices.weight_distribution == "uniform":
+        value = jax.random.uniform(key, shape, minval=-1.0, maxval=1.0) * params.weight_scale
+        return value, positions
+    if choices.weight_distribution == "gaussian":
+        return jax.random.normal(key, shape) * params.weight_scale, positions
+    positions = (positions + 1) % choices.uniselector_positions
+    return params.uniselector_table[positions], positions
+
+
+def init_state(params: NetworkParams, key: jax.Array, choices: Choices) -> NetworkState:
+    """Initial weights from new_weight_value (masked), zero signals."""
+    k_ih, k_hh, k_ho, k_pos, k_run = jax.random.split(key, 5)
+    shapes = (params.mask_ih.shape, params.mask_hh.shape, params.mask_ho.shape)
+    pos_keys = jax.random.split(k_pos, 3)
+    positions = [jax.random.randint(k, s, 0, choices.uniselector_positions, dtype=jnp.int32)
+                 for k, s in zip(pos_keys, shapes)]
+    weights = []
+    for k, mask, pos in zip((k_ih, k_hh, k_ho), (params.mask_ih, params.mask_hh, params.mask_ho), positions):
+        value, _ = new_weight_value(k, mask.shape, params, pos, choices)
+        weights.append(value * mask)
+    n_in, n_hidden = params.mask_ih.shape
+    n_out = params.mask_ho.shape[1]
+    zeros_int = lambda s: jnp.zeros(s, jnp.int32)
+    return NetworkState(
+        w_ih=weights[0], w_hh=weights[1], w_ho=weights[2],
+        position_ih=positions[0], position_hh=positions[1], position_ho=positions[2],
+        refractory_ih=zeros_int(shapes[0]), refractory_hh=zeros_int(shapes[1]),
+        refractory_ho=zeros_int(shapes[2]),
+        hidden=jnp.zeros(n_hidden), output=jnp.zeros(n_out), essential_reference=jnp.zeros(n_in),
+        iteration=jnp.zeros((), jnp.int32), key=k_run,
+        resets_total=jnp.zeros((), jnp.int32), resets_last=jnp.zeros((), jnp.int32))
+
+
+def associated_signals(state: NetworkState, inputs: jax.Array, choices: Choices):
+    """|signal| associated with every weight, per the signal rule: ([I,H], [H,H], [H,O]).
+
+    Signals are those available before this iteration's forward pass (Algorithm 1 resets
+    weights first): the current inputs, and the hidden and output signals of the last step.
+    """
+    hidden, output = state.hidden, state.output
+    if choices.signal_rule == "carried":
+        return (jnp.abs(inputs[:, None] * state.w_ih), jnp.abs(hidden[:, None] * state.w_hh),
+                jnp.abs(hidden[:, None] * state.w_ho))
+    if choices.signal_rule == "presynaptic":
+        return (jnp.broadcast_to(jnp.abs(inputs)[:, None], state.w_ih.shape),
+                jnp.broadcast_to(jnp.abs(hidden)[:, None], state.w_hh.shape),
+                jnp.broadcast_to(jnp.abs(hidden)[:, None], state.w_ho.shape))
+    return (jnp.broadcast_to(jnp.abs(hidden)[None, :], state.w_ih.shape),
+            jnp.broadcast_to(jnp.abs(hidden)[None, :], state.w_hh.shape),
+            jnp.broadcast_to(jnp.abs(output)[None, :], state.w_ho.shape))
+
+
+def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Array,
+                      choices: Choices):
+    """Ashby's essential-variable test: which weights to redraw now ([I,H], [H,H], [H,O] bools)."""
+    n_in, n_hidden = params.mask_ih.shape
+    n_out = params.mask_ho.shape[1]
+    due = (state.iteration > 0) & (state.iteration % params.essential_interval == 0)
+    magnitude = jnp.abs(inputs)
+    if choices.essential_test == "none":
+        no = jnp.zeros((), bool)
+        return (jnp.broadcast_to(no, (n_in, n_hidden)), jnp.broadcast_to(no, (n_hidden, n_hidden)),
+                jnp.broadcast_to(no, (n_hidden, n_out))), state.essential_reference
+    not_shrinking = magnitude > (1.0 - params.essential_shrink) * state.essential_reference
+    bad = due & (magnitude > params.essential_floor) & not_shrinking      # [I]
+    reference = jnp.where(due, magnitude, state.essential_reference)
+    if choices.essential_test == "network":
+        norm = jnp.linalg.norm(inputs)
+        bad_all = due & (norm > params.essential_floor) & (
+            norm > (1.0 - params.essential_shrink) * jnp.linalg.norm(state.essential_reference))
+        return (jnp.broadcast_to(bad_all, (n_in, n_hidden)), jnp.broadcast_to(bad_all, (n_hidden, n_hidden)),
+                jnp.broadcast_to(bad_all, (n_hidden, n_out))), reference
+    # "channel": error input i is the desired change of motor command i.
+    bad_out = jnp.zeros(n_out, bool).at[:min(n_in, n_out)].set(bad[:min(n_in, n_out)])
+    return (jnp.broadcast_to(bad[:, None], (n_in, n_hidden)), jnp.zeros((n_hidden, n_hidden), bool),
+            jnp.broadcast_to(bad_out[None, :], (n_hidden, n_out))), reference
+
+
+def step(params: NetworkParams, state: NetworkState, prediction_error: jax.Array,
+         choices: Choices) -> Tuple[NetworkState, jax.Array]:
+    """One iteration of Algorithm 1. prediction_error: [I]. Returns (new state, motor command [O]).
+
+    Lines 3-4: the inputs are the prediction error (desired - current).
+    Lines 5-9: every weight whose associated signal exceeds the threshold (and is not in its
+    test interval) is set to new_weight_value(); the essential-variable test may add more.
+    Lines 10-13: hidden = inputs @ W_ih + hidden_prev @ W_hh.
+    Lines 14-16: outputs = hidden @ W_ho become the motor commands (scaled and bounded).
+    """
+    inputs = prediction_error
+    key = jax.random.fold_in(state.key, state.iteration)
+    k_ih, k_hh, k_ho = jax.random.split(key, 3)
+    signals = associated_signals(state, inputs, choices)
+    essential, reference = _essential_redraw(params, state, inputs, choices)
+
+    masks = (params.mask_ih, params.mask_hh, params.mask_ho)
+    weights = (state.w_ih, state.w_hh, state.w_ho)
+    positions = (state.position_ih, state.position_hh, state.position_ho)
+    refractory = (state.refractory_ih, state.refractory_hh, state.refractory_ho)
+    new_w, new_pos, new_ref = [], [], []
+    resets = jnp.zeros((), jnp.int32)
+    for k, mask, w, pos, ref, signal, forced in zip(
+            (k_ih, k_hh, k_ho), masks, weights, positions, refractory, signals, essential):
+        reset = (mask > 0) & (((signal > params.threshold) & (ref == 0)) | forced)
+        candidate, candidate_pos = new_weight_value(k, w.shape, params, pos, choices)
+        new_w.append(jnp.where(reset, candidate * mask, w))
+        new_pos.append(jnp.where(reset, candidate_pos, pos))
+        new_ref.append(jnp.where(reset, params.test_interval, jnp.maximum(ref - 1, 0)))
+        resets = resets + jnp.sum(reset, dtype=jnp.int32)
+
+    w_ih, w_hh, w_ho = new_w
+    hidden = inputs @ w_ih + state.hidden @ w_hh
+    hidden = jnp.where(params.hidden_clip > 0, jnp.clip(hidden, -params.hidden_clip, params.hidden_clip),
+                       hidden)
+    output = hidden @ w_ho
+    command = params.output_gain * output
+    if choices.output_mapping == "clip":
+        command = jnp.clip(command, -1.0, 1.0)
+    elif choices.output_mapping == "tanh":
+        command = jnp.tanh(command)
+
+    new_state = state.replace(
+        w_ih=w_ih, w_hh=w_hh, w_ho=w_ho,
+        position_ih=new_pos[0], position_hh=new_pos[1], position_ho=new_pos[2],
+        refractory_ih=new_ref[0], refractory_hh=new_ref[1], refractory_ho=new_ref[2],
+        hidden=hidden, output=output, essential_reference=reference,
+        iteration=state.iteration + 1, resets_total=state.resets_total + resets, resets_last=resets)
+    return new_state, command

@@ -1,0 +1,206 @@
+"""NetAIF driving MJX valve envs: one pure `(config, key) -> results`, scanned and vmapped.
+
+`Experiment(run_config)` builds the static parts once (env, topology, choices). Its pure
+functions are `init(key) -> Carry` and `advance(carry, n) -> (Carry, ChunkOutputs)`; the CLI
+calls the compiled `advance` chunk by chunk for a progress bar, and `rollout(key)` runs the
+whole budget in one program. Both give bit-identical results: same ops, same keys.
+Python here only batches, compiles and reads results back.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+import envs
+from netaif_jax import control_laws, network, topology
+from netaif_jax.config import RunConfig, n_channels, validate_devices, validate_topology
+
+
+@struct.dataclass
+class Carry:
+    """Everything a run carries between iterations; leading axis B (envs) on every field."""
+
+    env_state: Any
+    net_state: network.NetworkState
+    law_state: jax.Array          # [B] int32 sub-goal
+    last_outside: jax.Array       # [B] int32, last iteration with |error| > tolerance
+    model_keys: jax.Array         # [B, 2] keys the per-env models are rebuilt from
+
+
+class ChunkOutputs(NamedTuple):
+    error_deg: jax.Array          # [n, B] |angle error| after each iteration
+    resets: jax.Array             # [n, B] weights redrawn at each iteration
+
+
+class Experiment:
+    """The static half of a run: env, topology and compiled-program choices for a RunConfig."""
+
+    def __init__(self, run: RunConfig, env=None):
+        self.run = run
+        self.env = env if env is not None else envs.make("valve", run.env)
+        channels = n_channels()
+        validate_topology(run.network, channels, channels)
+        n_devices = run.devices or jax.local_device_count()
+        validate_devices(run, n_devices)
+        self.n_devices = n_devices
+        self.topology = topology.build(run.network, channels, channels)
+        self.choices = network.Choices.of(run.network)
+        self._template_params = network.make_params(run.network, self.topology, jax.random.PRNGKey(0))
+        # Masks and numeric hyperparameters are shared by the batch; each network has its own
+        # uniselector table. (A sweep batches every field instead.)
+        self.params_in_axes = jax.tree_util.tree_map(lambda _: None, self._template_params).replace(
+            uniselector_table=0)
+
+    # ----- pure pieces --------------------------------------------------------------------
+    def models(self, model_keys):
+        return self.env.randomize(model_keys)
+
+    def params(self, key: jax.Array) -> network.NetworkParams:
+        """Batched params: shared masks, one uniselector table per env [B, U]."""
+        keys = jax.random.split(key, self.run.envs)
+        tables = jax.vmap(lambda k: network.make_params(self.run.network, self.topology, k).uniselector_table)(keys)
+        return self._template_params.replace(uniselector_table=tables)
+
+    def init(self, key: jax.Array):
+        """(params, Carry) for run key `key`. Each env's network gets its own key."""
+        env_key, net_key, param_key = jax.random.split(key, 3)
+        n = self.run.envs
+        model_keys, reset_keys = jnp.split(jax.random.split(env_key, 2 * n), 2)
+        models, in_axes = self.models(model_keys)
+        env_state = jax.vmap(self.env.reset_with, in_axes=(in_axes, 0))(models, reset_keys)
+        params = self.params(param_key)
+        net_state = jax.vmap(network.init_state, in_axes=(self.params_in_axes, 0, None))(
+            params, jax.random.split(net_key, n), self.choices)
+        carry = Carry(env_state=env_state, net_state=net_state,
+                      law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
+                      model_keys=model_keys)
+        return params, carry
+
+    def iterate(self, params, carry: Carry, models, in_axes):
+        """One NetAIF iteration for the whole batch: error -> network -> env."""
+        law = self.run.control_law
+        error, law_state = jax.vmap(
+            lambda m, s, p: control_laws.error(self.env, m, s, p, law), in_axes=(in_axes, 0, 0))(
+            models, carry.env_state, carry.law_state)
+        net_state, command = jax.vmap(network.step, in_axes=(self.params_in_axes, 0, 0, None))(
+            params, carry.net_state, error, self.choices)
+        env_state = jax.vmap(self.env.step_with, in_axes=(in_axes, 0, 0))(models, carry.env_state, command)
+        error_deg = jnp.abs(env_state.info["angle_error_deg"])
+        last_outside = jnp.where(error_deg > self.run.tolerance_deg, net_state.iteration, carry.last_outside)
+        carry = carry.replace(env_state=env_state, net_state=net_state, law_state=law_state,
+                              last_outside=last_outside)
+        return carry, ChunkOutputs(error_deg, net_state.resets_last)
+
+    def advance(self, params, carry: Carry, n_iterations: int):
+        """`n_iterations` iterations under one lax.scan. Returns (Carry, ChunkOutputs [n, B])."""
+        models, in_axes = self.models(carry.model_keys)
+        return jax.lax.scan(lambda c, _: self.iterate(params, c, models, in_axes), carry, None,
+                            length=n_iterations)
+
+    def rollout(self, key: jax.Array):
+        """The whole budget in one program: (final Carry, ChunkOutputs [iterations, B])."""
+        params, carry = self.init(key)
+        return self.advance(params, carry, self.run.iterations)
+
+    # ----- compiled drivers ---------------------------------------------------------------
+    def sharding(self):
+        """NamedSharding of the env axis over the local devices (None on one device)."""
+        if self.n_devices <= 1:
+            return None
+        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+        mesh = Mesh(np.array(jax.local_devices()[: self.n_devices]), ("envs",))
+        return NamedSharding(mesh, PartitionSpec("envs"))
+
+    def compile(self, key: jax.Array):
+        """Compiles init and the chunk program once. Returns (init_fn, advance_fn, compile_s)."""
+        start = time.perf_counter()
+        init_fn = jax.jit(self.init).lower(key).compile()
+        params, carry = init_fn(key)
+        sharding = self.sharding()
+        if sharding is not None:
+            carry = jax.device_put(carry, sharding)
+        chunk = min(self.run.chunk, self.run.iterations)
+        advance_fn = jax.jit(lambda p, c: self.advance(p, c, chunk)).lower(params, carry).compile()
+        return init_fn, advance_fn, time.perf_counter() - start
+
+    def network_flops_per_iteration(self, params, carry: Carry) -> float:
+        """XLA's estimate of the network step's FLOPs per env and iteration."""
+        errors = jnp.zeros((self.run.envs, n_channels()))
+        step = jax.vmap(network.step, in_axes=(self.params_in_axes, 0, 0, None))
+        compiled = jax.jit(lambda p, s, e: step(p, s, e, self.choices)).lower(params, carry.net_state, errors).compile()
+        return _flops(compiled) / self.run.envs
+
+
+def _flops(compiled) -> float:
+    analysis = compiled.cost_analysis()
+    if isinstance(analysis, (list, tuple)):
+        analysis = analysis[0] if analysis else {}
+    return float((analysis or {}).get("flops", 0.0))
+
+
+def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] = None,
+               start: Optional[tuple] = None, on_chunk=None):
+    """Drives a run chunk by chunk on compiled programs. Returns a dict of numpy results.
+
+    progress: a tqdm-like object (update(n), set_postfix) or None. start: (params, carry,
+    done_iterations) to continue from (checkpoint resume). on_chunk(params, carry, done) is
+    called after every chunk (checkpointing).
+    """
+    run = experiment.run
+    init_fn, advance_fn, compile_s = experiment.compile(key)
+    chunk = min(run.chunk, run.iterations)
+    if run.iterations % chunk:
+        from envs.config_util import fail
+        fail("chunk", run.chunk, f"must divide iterations={run.iterations}")
+    if start is None:
+        params, carry = init_fn(key)
+        done = 0
+    else:
+        params, carry, done = start
+    sharding = experiment.sharding()
+    if sharding is not None:
+        carry = jax.device_put(carry, sharding)
+    flops_total_per_iteration = _flops(advance_fn) / run.envs  # a scan body is counted once
+    traces, resets = [], []
+    wall_start = time.perf_counter()
+    while done < run.iterations:
+        carry, outputs = advance_fn(params, carry)
+        done += chunk
+        if run.trace_every:
+            traces.append(np.asarray(outputs.error_deg[run.trace_every - 1::run.trace_every]))
+        resets.append(np.asarray(outputs.resets.sum(axis=0)))
+        if progress is not None:
+            progress.update(chunk)
+            progress.set_postfix(median_error_deg=f"{float(np.median(np.asarray(outputs.error_deg[-1]))):.3f}")
+        if on_chunk is not None:
+            on_chunk(params, carry, done)
+    jax.block_until_ready(carry)
+    wall_s = time.perf_counter() - wall_start
+    info = carry.env_state.info
+    final_error = np.abs(np.asarray(info["angle_error_deg"]))
+    converged = final_error <= run.tolerance_deg
+    last_outside = np.asarray(carry.last_outside)
+    network_flops = experiment.network_flops_per_iteration(params, carry)
+    return {
+        "final_error_deg": final_error,
+        "converged": converged,
+        "iterations_to_convergence": np.where(converged, last_outside + 1, -1),
+        "resets_total": np.asarray(carry.net_state.resets_total),
+        "resets_per_chunk": np.stack(resets, axis=0) if resets else np.zeros((0, run.envs)),
+        "failed": np.asarray(info["failed"]) > 0,
+        "shape_id": np.asarray(info["shape_id"]),
+        "error_trace_deg": np.concatenate(traces, axis=0) if traces else np.zeros((0, run.envs)),
+        "wall_s": wall_s,
+        "compile_s": compile_s,
+        "iterations_run": done,
+        "flops_network_per_iteration": network_flops,
+        "flops_total_per_iteration": flops_total_per_iteration,
+        "params": params,
+        "carry": carry,
+    }
