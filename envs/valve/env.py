@@ -13,14 +13,13 @@ reaches the observation, the reward or any other environment of the batch.
 
 from __future__ import annotations
 
-import math
 from typing import Optional, Tuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-from brax.envs.base import Env, State
-from envs.mjx_import import mjx
+
+from envs.mjx_import import mjx  # first: quiets mjx's warp message before brax imports mjx
+from brax.envs.base import Env, State  # noqa: E402
 
 from envs.valve import perturbation, randomization, scene
 from envs.valve.config import SHAPES, ValveConfig, default_config

@@ -1,0 +1,127 @@
+"""Throughput of the NetAIF loop against the bare env and bare MJX physics, in one process.
+
+    python scripts/bench_netaif.py --envs 4096 16384 --iterations 200 --out bench.json
+
+For each batch size, three compiled programs over the same per-env models and start state:
+  bare:    vmapped mjx.step, n_substeps per control step (the physical ceiling);
+  env:     the ValveEnv step with zero actions;
+  netaif:  control law + NetAIF network step + env step (the real loop).
+Each is timed over `--repeats` runs after a warm-up. Ratios are within one process, so they
+hold on a noisy machine. Also reports XLA's FLOP estimates per iteration (pre-fusion).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+from netaif_jax import runtime  # noqa: E402
+
+
+def _time(fn, *args, repeats: int) -> float:
+    import jax
+    jax.block_until_ready(fn(*args))  # warm-up run (after compile)
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str, deviation: float) -> dict:
+    import jax
+    import jax.numpy as jnp
+    from envs.mjx_import import mjx
+    from netaif_jax import rollout
+    from netaif_jax.config import RunConfig
+
+    run = RunConfig().replace(**{"env.shape": shape, "env.case": case, "env.deviation": deviation,
+                                 "envs": n_envs, "iterations": iterations, "chunk": iterations})
+    experiment = rollout.Experiment(run)
+    env = experiment.env
+    n_sub = run.env.scene.n_substeps
+    key = jax.random.PRNGKey(0)
+    compile_s = {}
+
+    start = time.perf_counter()
+    init = jax.jit(experiment.init).lower(key).compile()
+    params, carry = init(key)
+    compile_s["init"] = time.perf_counter() - start
+    models, in_axes = experiment.models(carry.model_keys)  # eager: in_axes must stay Python ints
+
+    def bare(data):
+        step = jax.vmap(mjx.step, in_axes=(in_axes, 0))
+        return jax.lax.scan(lambda d, _: (step(models, d), None), data, None, length=iterations * n_sub)[0]
+
+    def env_only(state):
+        step = jax.vmap(env.step_with, in_axes=(in_axes, 0, 0))
+        zeros = jnp.zeros((n_envs, env.action_size))
+        return jax.lax.scan(lambda s, _: (step(models, s, zeros), None), state, None, length=iterations)[0]
+
+    def netaif(params, carry):
+        return experiment.advance(params, carry, iterations)[0]
+
+    programs = {}
+    for name, fn, args in (("bare", bare, (carry.env_state.pipeline_state,)),
+                           ("env", env_only, (carry.env_state,)),
+                           ("netaif", netaif, (params, carry))):
+        start = time.perf_counter()
+        programs[name] = (jax.jit(fn).lower(*args).compile(), args)
+        compile_s[name] = time.perf_counter() - start
+
+    result = {"envs": n_envs, "iterations": iterations, "n_substeps": n_sub, "compile_s": compile_s}
+    for name, (compiled, args) in programs.items():
+        seconds = _time(compiled, *args, repeats=repeats)
+        result[f"{name}_physics_steps_per_s"] = n_envs * iterations * n_sub / seconds
+        result[f"{name}_s"] = seconds
+    result["env_over_bare"] = result["env_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
+    result["netaif_over_env"] = result["netaif_physics_steps_per_s"] / result["env_physics_steps_per_s"]
+    result["netaif_over_bare"] = result["netaif_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
+    flops_total = rollout._flops(programs["netaif"][0]) / n_envs
+    result["flops_per_iteration"] = {
+        "netaif_loop": flops_total,
+        "network": experiment.network_flops_per_iteration(params, carry),
+        "estimate": "XLA cost analysis (pre-fusion); a scan body is counted once",
+    }
+    result["network"] = experiment.topology.counts()
+    return result
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", type=int, nargs="+", default=[4096, 16384])
+    parser.add_argument("--iterations", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--shape", default="mixed")
+    parser.add_argument("--case", default="A")
+    parser.add_argument("--deviation", type=float, default=0.75)
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+    runtime.configure()
+    import jax
+    import mujoco
+    rows = []
+    for n in args.envs:
+        row = bench_size(n, args.iterations, args.repeats, args.shape, args.case, args.deviation)
+        rows.append(row)
+        print(f"envs {n:>6}: bare {row['bare_physics_steps_per_s']:>12,.0f}  env {row['env_physics_steps_per_s']:>12,.0f}"
+              f"  netaif {row['netaif_physics_steps_per_s']:>12,.0f} physics steps/s | env/bare {row['env_over_bare']:.3f}"
+              f"  netaif/env {row['netaif_over_env']:.3f}  netaif/bare {row['netaif_over_bare']:.3f}", flush=True)
+    report = {"device": jax.devices()[0].device_kind, "platform": jax.devices()[0].platform,
+              "jax": jax.__version__, "mujoco": mujoco.__version__,
+              "date": time.strftime("%Y-%m-%d"), "shape": args.shape, "case": args.case,
+              "deviation": args.deviation, "rows": rows}
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(report, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,387 @@
+"""The valve environment on a real MJX scene, on CPU, with small batches.
+
+Two compiled programs serve the whole file (see conftest.py): a 12-env `turn` batch and a
+12-env `full` batch, each 4 case blocks (default, A, B, C) x 3 shapes (square, triangle,
+circle). Each rollout is 100 control steps.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import jax
+import numpy as np
+import pytest
+
+import envs
+from conftest import (BLOCK_CASES, N_ENVS, NAN_ENV, NAN_STEP, SHAPE_IDS, T_STEPS,
+                      WRIST, WRIST_TURN_DEG, WRIST_TURN_STEPS, block, case_models)
+from envs.config_util import ConfigError
+from envs.valve import randomization, scene
+from envs.valve.config import CASES, SHAPES, TASKS, ValveConfig
+from envs.valve.env import ACTION_SIZE, OBSERVATION_SIZE, observation_slice
+
+
+def _finite(tree) -> np.ndarray:
+    """Per-env finiteness [B] over every float leaf of a batched pytree (leading axis B)."""
+    ok = None
+    for leaf in jax.tree_util.tree_leaves(tree):
+        leaf = np.asarray(leaf)
+        if not np.issubdtype(leaf.dtype, np.floating):
+            continue
+        f = np.isfinite(leaf.reshape(leaf.shape[0], -1)).all(axis=1)
+        ok = f if ok is None else ok & f
+    return ok
+
+
+def _valve_deg(env, qpos):
+    return np.degrees(qpos[..., env.index["valve_qpos"]])
+
+
+def _wrist_turn_deg(env, qpos, qpos0):
+    """Joint6 rotation since reset, degrees (positive = the way a positive wrist action turns)."""
+    j6 = env.index["arm_qpos"][5]
+    return np.degrees(qpos[..., j6] - qpos0[..., j6])
+
+
+# ----- a) every shape, task and case compiles and steps with finite states --------------------
+def test_cases_and_shapes_cover_the_config_choices():
+    assert {c for c, _ in BLOCK_CASES} == set(CASES)
+    assert set(SHAPE_IDS.tolist()) == set(range(len(SHAPES)))
+    assert set(TASKS) == {"turn", "full"}
+
+
+@pytest.mark.parametrize("case", [c for c, _ in BLOCK_CASES])
+@pytest.mark.parametrize("run_name", ["wrist_run", "hold_run"])
+def test_turn_task_steps_finite_for_every_case_and_shape(request, turn_env, turn_program, case, run_name):
+    actions, (state0, final, traj) = request.getfixturevalue(run_name)
+    assert turn_program.compiles == 1  # every case, shape and action set reuses one program
+    envs_ = block(case)
+    assert SHAPE_IDS[envs_].tolist() == [0, 1, 2]
+    assert _finite(final.pipeline_state)[envs_].all()
+    assert _finite(final.obs)[envs_].all() and final.obs.shape == (N_ENVS, OBSERVATION_SIZE)
+    assert np.isfinite(traj["qpos"][:, envs_]).all() and np.isfinite(traj["qvel"][:, envs_]).all()
+    assert np.isfinite(traj["reward"][:, envs_]).all()
+    assert (traj["failed"][:, envs_] == 0).all() and (final.done[envs_] == 0).all()
+    np.testing.assert_allclose(final.info["time_s"][envs_], T_STEPS * turn_env.config.scene.ctrl_dt_s,
+                               rtol=1e-5)
+    # It really stepped: the arm moved (wrist turn, or random actions) unless told to hold.
+    moved = np.abs(final.pipeline_state.qpos[envs_] - state0.pipeline_state.qpos[envs_]).max(axis=1)
+    if run_name == "wrist_run" or case != "default":
+        assert (moved > 0.05).all(), moved
+    # Dense turn reward = angle term + effort term, as the metrics report it.
+    np.testing.assert_allclose(final.reward[envs_],
+                               final.metrics["reward_angle"][envs_] + final.metrics["reward_effort"][envs_],
+                               rtol=1e-5, atol=1e-6)
+
+
+def test_full_task_steps_finite_for_every_case_and_shape(full_env, full_run):
+    models, actions, (state0, final, traj) = full_run
+    cfg = full_env.config
+    assert cfg.task == "full"
+    np.testing.assert_array_equal(final.info["shape_id"], SHAPE_IDS)
+    friction = randomization.property_values(full_env, models)["friction"]
+    np.testing.assert_allclose(friction[block("C")], 0.05, rtol=1e-5)  # the case blocks are there
+    assert np.unique(friction[block("A")]).size == 3
+    assert _finite(final.pipeline_state).all() and _finite(final.obs).all()
+    assert np.isfinite(traj["qpos"]).all() and np.isfinite(traj["reward"]).all()
+    assert (traj["failed"] == 0).all()
+    # The full task starts at home with the gripper open, away from the handle.
+    np.testing.assert_allclose(state0.pipeline_state.qpos[:, full_env.index["arm_qpos"]],
+                               np.tile(scene.home_qpos(), (N_ENVS, 1)), atol=1e-6)
+    np.testing.assert_allclose(state0.info["finger_qpos_m"], cfg.scene.finger_open_m, atol=1e-6)
+    assert (state0.metrics["grip_distance_m"] > 0.05).all(), state0.metrics["grip_distance_m"]
+    # It stepped: random actions moved the arm.
+    assert (np.abs(final.pipeline_state.qpos - state0.pipeline_state.qpos).max(axis=1) > 0.05).all()
+    # Its dense reward adds the reach term: reward = angle + effort - 5 * grip distance.
+    np.testing.assert_allclose(
+        final.reward,
+        final.metrics["reward_angle"] + final.metrics["reward_effort"] - 5.0 * final.metrics["grip_distance_m"],
+        rtol=1e-4, atol=1e-5)
+
+
+# ----- b) a position hold keeps a grasped square still -----------------------------------------
+def test_zero_action_holds_square_valve_still(turn_env, hold_run):
+    actions, (state0, final, traj) = hold_run
+    square = block("default")[SHAPES.index("square")]
+    assert (actions[:, square] == 0).all()
+    angle = _valve_deg(turn_env, traj["qpos"][:, square])
+    assert abs(angle[-1]) < 0.5, angle[-1]
+    assert np.abs(angle).max() < 0.5, np.abs(angle).max()
+    # ... and the gripper stays closed on the handle.
+    assert final.metrics["grip_distance_m"][square] < 0.005
+
+
+# ----- c) a commanded wrist turn turns each grasped valve (friction 1.0) ------------------------
+def test_wrist_turn_turns_each_valve_with_high_friction(turn_env, turn_batch, wrist_run):
+    actions, (state0, final, traj) = wrist_run
+    envs_ = block("default")
+    np.testing.assert_allclose(randomization.property_values(turn_env, turn_batch[0])["friction"][envs_], 1.0)
+    # The commanded joint6 target change is exactly 45 deg (positive action).
+    commanded = np.degrees(actions[:, 0, WRIST].sum() * turn_env.config.action_scale_rad)
+    assert commanded == pytest.approx(WRIST_TURN_DEG, abs=1e-3) and actions[0, 0, WRIST] > 0
+    qpos0 = state0.pipeline_state.qpos[envs_]
+    wrist = _wrist_turn_deg(turn_env, traj["qpos"][:, envs_], qpos0)  # [T, 3]
+    valve = _valve_deg(turn_env, traj["qpos"][:, envs_])
+    assert (wrist[-1] > 44.0).all(), wrist[-1]  # the wrist reached its 45 deg target
+    # Positive wrist action turns the valve clockwise: a negative hinge angle.
+    assert (valve[-1] < -35.0).all(), valve[-1]
+    slip = wrist + valve  # wrist rotation minus valve rotation (valve rotation = -angle)
+    # While the wrist turns, every shape follows it closely (MJX: 0.2, 0.3, -0.9 deg at step 40).
+    assert (np.abs(slip[WRIST_TURN_STEPS - 1]) < 3.0).all(), slip[WRIST_TURN_STEPS - 1]
+    # After it stops, the elliptic soft contacts creep a little: MJX gives 0.0 / 0.3 / 5.4 deg
+    # for square / triangle / circle after 100 steps (native MuJoCo 2.5 / 4.8 / 6.9 deg).
+    assert (np.abs(slip[-1]) < 8.0).all(), slip[-1]
+    assert np.abs(slip[-1, SHAPES.index("square")]) < 2.0, slip[-1]
+
+
+# ----- d) low friction (case C, d=0.95) lets the circle slip, not the square ---------------------
+def test_low_friction_makes_circle_slip_more_than_square(turn_env, turn_batch, wrist_run):
+    actions, (state0, final, traj) = wrist_run
+    envs_ = block("C")
+    friction = randomization.property_values(turn_env, turn_batch[0])["friction"][envs_]
+    np.testing.assert_allclose(friction, 0.05, rtol=1e-5)
+    wrist = _wrist_turn_deg(turn_env, traj["qpos"][-1, envs_], state0.pipeline_state.qpos[envs_])
+    valve = _valve_deg(turn_env, traj["qpos"][-1, envs_])
+    slip = dict(zip(SHAPES, wrist + valve))
+    assert (wrist > 44.0).all(), wrist
+    # Native MuJoCo for the same 45 deg turn: circle ~43.7 deg slip, square ~0.05 deg.
+    assert slip["circle"] > 30.0, slip
+    assert abs(slip["square"]) < 2.0, slip
+    assert slip["circle"] - slip["square"] > 25.0, slip
+    # The circle at friction 1.0 (default block) slips far less than at 0.05.
+    default_circle = block("default")[SHAPES.index("circle")]
+    slip_high_friction = (_wrist_turn_deg(turn_env, traj["qpos"][-1, default_circle],
+                                          state0.pipeline_state.qpos[default_circle])
+                          + _valve_deg(turn_env, traj["qpos"][-1, default_circle]))
+    assert slip["circle"] - slip_high_friction > 25.0, (slip, slip_high_friction)
+
+
+# ----- e) mixed-shape batches hold all three shapes -----------------------------------------------
+def test_mixed_batch_holds_all_three_shapes(turn_env, turn_batch, hold_run):
+    models, _ = turn_batch
+    actions, (state0, final, traj) = hold_run
+    np.testing.assert_array_equal(state0.info["shape_id"], SHAPE_IDS)
+    np.testing.assert_array_equal(final.info["shape_id"], SHAPE_IDS)
+    assert np.bincount(final.info["shape_id"], minlength=3).tolist() == [4, 4, 4]
+    # Handle geometry per env: only the env's own handle stays at the grip; the other two are parked.
+    handles = turn_env.index["handle_geoms"]
+    z = np.asarray(models.geom_pos)[:, handles, 2]  # [B, 3]
+    unparked = z.min()
+    for b, shape_id in enumerate(SHAPE_IDS):
+        parked = np.arange(3) != shape_id
+        assert z[b, shape_id] == pytest.approx(unparked)
+        np.testing.assert_allclose(z[b, parked], unparked + scene.PARK_OFFSET_M, rtol=1e-6)
+    assert len({tuple(row) for row in z.round(6)}) == 3  # three distinct layouts in the batch
+    # In the simulated state: the active handle sits at the grip site, the parked ones 1 m away.
+    xpos = state0.pipeline_state.geom_xpos[:, handles]  # [B, 3, 3]
+    grip = state0.info["grip_pos_m"][:, None, :]
+    dist = np.linalg.norm(xpos - grip, axis=-1)
+    np.testing.assert_array_equal(dist.argmin(axis=1), SHAPE_IDS)
+    # (MuJoCo re-centres the triangle mesh on its centroid, h/3 = 6.7 mm off the hinge axis.)
+    assert (dist.min(axis=1) < 0.01).all() and (np.sort(dist, axis=1)[:, 1] > 0.9).all()
+    # The three handles are different geoms: box, mesh, cylinder.
+    import mujoco
+    types = turn_env.mj_model.geom_type[handles].tolist()
+    assert types == [mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_MESH, mujoco.mjtGeom.mjGEOM_CYLINDER]
+    # "mixed" without explicit ids cycles square, triangle, circle.
+    np.testing.assert_array_equal(randomization.shape_ids_for(turn_env.config, 7), [0, 1, 2, 0, 1, 2, 0])
+
+
+# ----- f) randomized properties differ across envs in A and B; C lowers friction uniformly ------
+DEFAULTS = {"friction": 1.0, "valve_mass_kg": 0.5, "valve_damping_nms": 0.1,
+            "valve_frictionloss_nm": 0.05, "motor_strength": 1.0}
+
+
+def _values(env, case, deviation, n=12, seed=3):
+    models, _ = case_models(env, case, deviation, np.arange(n) % 3, seed=seed)
+    return models, randomization.property_values(env, models)
+
+
+def test_case_a_randomizes_every_property_independently(turn_env):
+    d = 0.75
+    _, values = _values(turn_env, "A", d)
+    assert set(values) == set(DEFAULTS)
+    factors = {}
+    for name, v in values.items():
+        f = v / DEFAULTS[name]
+        factors[name] = f
+        assert len(np.unique(v)) == len(v), (name, v)  # every env differs
+        assert f.min() >= 1 - d - 1e-6 and f.max() <= 1 + d + 1e-6, (name, f)
+        assert f.std() > 0.15, (name, f.std())  # U(0.25, 1.75) has sd 0.43
+    # Independent draws, not one shared factor.
+    names = list(factors)
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            assert not np.allclose(factors[names[i]], factors[names[j]]), (names[i], names[j])
+
+
+def test_case_a_scales_the_physics_consistently(turn_env):
+    models, values = _values(turn_env, "A", 0.75)
+    ix = turn_env.index
+    f = values["friction"]
+    gf = np.asarray(models.geom_friction)
+    np.testing.assert_allclose(gf[:, ix["pad_geoms"], 0], np.stack([f, f], 1), rtol=1e-6)
+    np.testing.assert_allclose(gf[:, ix["handle_geoms"], 0], np.stack([f] * 3, 1), rtol=1e-6)
+    s = values["motor_strength"]
+    arm = ix["arm_actuators"]
+    np.testing.assert_allclose(np.asarray(models.actuator_gainprm)[:, arm, 0], scene.ARM_KP * s[:, None] * np.ones(6), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(models.actuator_biasprm)[:, arm, 1], -scene.ARM_KP * s[:, None] * np.ones(6), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(models.actuator_forcerange)[:, arm, 1],
+                               np.asarray(scene.TORQUE_LIMITS_NM)[None] * s[:, None], rtol=1e-5)
+    mass_factor = values["valve_mass_kg"] / DEFAULTS["valve_mass_kg"]
+    inertia = np.asarray(models.body_inertia)[:, ix["valve_body"]]
+    default_inertia = turn_env.mj_model.body_inertia[ix["valve_body"]]
+    np.testing.assert_allclose(inertia, mass_factor[:, None] * default_inertia[None], rtol=1e-5)
+    # Reproducible: the batch is a pure function of keys, config and shape ids.
+    _, again = _values(turn_env, "A", 0.75)
+    for name in values:
+        np.testing.assert_array_equal(values[name], again[name])
+
+
+def test_case_a_floors_factors_at_full_deviation(turn_env):
+    _, values = _values(turn_env, "A", 1.0, n=12, seed=5)
+    for name, v in values.items():
+        assert (v / DEFAULTS[name] >= randomization.FACTOR_FLOOR - 1e-7).all(), name
+
+
+def test_case_b_randomizes_only_motor_strength(turn_env):
+    d = 0.75
+    _, values = _values(turn_env, "B", d)
+    s = values["motor_strength"]
+    assert len(np.unique(s)) == len(s) and s.std() > 0.15
+    assert s.min() >= 1 - d - 1e-6 and s.max() <= 1 + d + 1e-6
+    for name in DEFAULTS:
+        if name != "motor_strength":
+            np.testing.assert_allclose(values[name], DEFAULTS[name], rtol=1e-6, err_msg=name)
+
+
+def test_default_case_keeps_every_default(turn_env):
+    _, values = _values(turn_env, "default", 0.75)
+    for name, v in values.items():
+        np.testing.assert_allclose(v, DEFAULTS[name], rtol=1e-6, err_msg=name)
+
+
+@pytest.mark.parametrize("deviation, friction", [(0.5, 0.5), (0.75, 0.25), (0.95, 0.05), (1.0, 0.01)])
+def test_case_c_lowers_friction_uniformly(turn_env, deviation, friction):
+    models, values = _values(turn_env, "C", deviation)
+    np.testing.assert_allclose(values["friction"], friction, rtol=1e-5)  # (1 - d), floored at 1%
+    gf = np.asarray(models.geom_friction)
+    ix = turn_env.index
+    np.testing.assert_allclose(gf[:, np.r_[ix["pad_geoms"], ix["handle_geoms"]], 0], friction, rtol=1e-5)
+    for name in DEFAULTS:
+        if name != "friction":
+            np.testing.assert_allclose(values[name], DEFAULTS[name], rtol=1e-6, err_msg=name)
+
+
+# ----- g) bad config values fail at construction, naming field and rule -------------------------
+@pytest.mark.parametrize("make, field, rule", [
+    (lambda: ValveConfig(shape="hexagon"), "shape", "allowed"),
+    (lambda: ValveConfig().replace(shape="hexagon"), "shape", "allowed"),
+    (lambda: ValveConfig().replace(**{"physics.friction": -1}), "physics.friction", "> 0.0"),
+    (lambda: ValveConfig(deviation=1.5), "deviation", "<= 1.0"),
+    (lambda: ValveConfig(target_deg=0), "target_deg", "> 0.0"),
+    (lambda: ValveConfig(case="D"), "case", "allowed"),
+    (lambda: ValveConfig(task="reach"), "task", "allowed"),
+])
+def test_bad_config_fails_at_construction(make, field, rule):
+    with pytest.raises(ConfigError) as excinfo:
+        make()
+    message = str(excinfo.value)
+    assert f"'{field}'" in message and rule in message, message
+    if rule == "allowed":  # choice errors list the allowed values
+        assert "'turn'" in message or "'square'" in message or "'default'" in message, message
+
+
+def test_bad_env_config_fails_before_building_a_model(monkeypatch):
+    def no_build(*args, **kwargs):
+        raise AssertionError("a model was built for an invalid config")
+    monkeypatch.setattr(scene, "build_model", no_build)
+    with pytest.raises(ConfigError, match="'shape'"):
+        envs.make("valve", shape="hexagon")
+    with pytest.raises(ConfigError, match="'physics.friction'"):
+        envs.make("valve", **{"physics.friction": -1})
+
+
+def test_cli_rejects_unknown_shape_with_exit_code_2(capsys):
+    from netaif_jax.cli import main
+    code = main(["env", "check", "--shape", "hexagon"])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert "'shape'" in captured.err and "hexagon" in captured.err and "allowed" in captured.err
+    assert captured.out == ""
+
+
+# ----- h) a NaN action fails only its own env -----------------------------------------------------
+def test_nan_action_fails_only_that_env(hold_run, nan_run):
+    actions_ok, (s0_ok, final_ok, traj_ok) = hold_run
+    actions_nan, (s0_nan, final_nan, traj_nan) = nan_run
+    assert np.isnan(actions_nan[NAN_STEP, NAN_ENV]).any() and not np.isnan(actions_ok).any()
+    others = np.arange(N_ENVS) != NAN_ENV
+    expected_failed = np.zeros(N_ENVS)
+    expected_failed[NAN_ENV] = 1.0
+    np.testing.assert_array_equal(final_nan.info["failed"], expected_failed)
+    np.testing.assert_array_equal(final_nan.done, expected_failed)
+    np.testing.assert_array_equal(traj_nan["failed"][:NAN_STEP, NAN_ENV], 0.0)
+    np.testing.assert_array_equal(traj_nan["failed"][NAN_STEP:, NAN_ENV], 1.0)
+    # The failed env keeps its last finite state, frozen from the NaN step on.
+    assert _finite(final_nan.pipeline_state)[NAN_ENV] and _finite(final_nan.obs)[NAN_ENV]
+    assert np.isfinite(traj_nan["reward"][:, NAN_ENV]).all()
+    np.testing.assert_array_equal(traj_nan["qpos"][NAN_STEP:, NAN_ENV],
+                                  np.broadcast_to(traj_ok["qpos"][NAN_STEP - 1, NAN_ENV],
+                                                  traj_nan["qpos"][NAN_STEP:, NAN_ENV].shape))
+    np.testing.assert_array_equal(traj_nan["reward"][NAN_STEP:, NAN_ENV], 0.0)
+    # Before the NaN, the two runs agree for every env.
+    np.testing.assert_array_equal(traj_nan["qpos"][:NAN_STEP], traj_ok["qpos"][:NAN_STEP])
+    # Every other env is bit-for-bit the run without the NaN.
+    for name in traj_ok:
+        np.testing.assert_array_equal(traj_nan[name][:, others], traj_ok[name][:, others], err_msg=name)
+    leaves_ok = jax.tree_util.tree_leaves_with_path(final_ok)
+    leaves_nan = jax.tree_util.tree_leaves(final_nan)
+    for (path, a), b in zip(leaves_ok, leaves_nan):
+        a, b = np.asarray(a), np.asarray(b)
+        if a.ndim and a.shape[0] == N_ENVS:
+            np.testing.assert_array_equal(b[others], a[others], err_msg=jax.tree_util.keystr(path))
+
+
+# ----- i) config JSON round trip -------------------------------------------------------------------
+def test_config_json_round_trip():
+    cfg = ValveConfig(task="full", shape="circle", target_deg=30.0, direction="counterclockwise",
+                      case="C", deviation=0.5, episode_length=500, reward="sparse").replace(**{
+                          "physics.friction": 0.7, "scene.valve_pos_m": (0.28, 0.05, 0.1),
+                          "scene.grip_force_n": 15.0, "disturbance.location_noise_m": 0.002})
+    assert cfg != ValveConfig()
+    back = ValveConfig.from_json(cfg.to_json())
+    assert back == cfg
+    assert isinstance(back.scene.valve_pos_m, tuple)
+    assert ValveConfig.from_dict(cfg.to_dict()) == cfg
+    assert json.loads(cfg.to_json())["physics"]["friction"] == 0.7
+    assert cfg.target_angle_rad == pytest.approx(math.radians(30.0))
+    assert ValveConfig().target_angle_rad == pytest.approx(-math.radians(45.0))
+    with pytest.raises(ConfigError, match="'physics.grip'"):
+        ValveConfig.from_dict({"physics": {"grip": 1.0}})
+
+
+# ----- j) `netaif env info --json` ------------------------------------------------------------------
+def test_cli_env_info_json(capsys):
+    from netaif_jax.cli import main
+    code = main(["env", "info", "--shape", "circle", "--json"])
+    captured = capsys.readouterr()
+    assert code == 0
+    info = json.loads(captured.out)
+    assert info["observation_size"] == 36 == OBSERVATION_SIZE
+    assert info["action_size"] == 7 == ACTION_SIZE
+    assert info["shape"] == "circle" and info["task"] == "turn"
+    assert info["n_substeps"] == 2 and len(info["actuators"]) == 8
+    assert observation_slice("previous_action") == slice(29, 36)
+
+
+# ----- stdout stays clean for --json (envs/mjx_import.py's contract) -------------------------------
+def test_importing_the_env_prints_nothing_on_stdout():
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", "import envs.valve.env"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout == "", out.stdout

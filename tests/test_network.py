@@ -1,0 +1,172 @@
+"""NetAIF network and topology: hand-computed examples, counts, batching, determinism, errors.
+
+Pure JAX (no physics), so every test here compiles in well under a second.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs.config_util import ConfigError
+from netaif_jax import network, topology
+from netaif_jax.config import NetworkConfig, RunConfig, validate_devices
+
+
+def _three_node(**overrides):
+    """1 input -> 1 hidden -> 1 output, no feedback: weights w_ih, w_ho set by hand."""
+    config = NetworkConfig(hidden_widths=(1,), strides=(1, 1), feedback=False, essential_test="none",
+                           hidden_clip=0.0, output_mapping="none", **overrides)
+    topo = topology.build(config, 1, 1)
+    choices = network.Choices.of(config)
+    params = network.make_params(config, topo, jax.random.PRNGKey(0))
+    state = network.init_state(params, jax.random.PRNGKey(1), choices)
+    state = state.replace(w_ih=jnp.array([[0.8]]), w_hh=jnp.zeros((1, 1)), w_ho=jnp.array([[0.5]]))
+    return params, state, choices
+
+
+def test_three_node_resets_exactly_where_the_carried_signal_exceeds_threshold():
+    params, state, choices = _three_node(threshold=0.5)
+    # Input 0.5: carried |0.5 * 0.8| = 0.4 <= 0.5, hidden_prev = 0: no reset anywhere.
+    state, out = network.step(params, state, jnp.array([0.5]), choices)
+    assert int(state.resets_last) == 0
+    np.testing.assert_allclose(state.w_ih, [[0.8]])
+    np.testing.assert_allclose(state.hidden, [0.4], rtol=1e-6)   # 0.5 * 0.8
+    np.testing.assert_allclose(out, [0.2], rtol=1e-6)            # 0.4 * 0.5
+    # Input 1.0: carried |1.0 * 0.8| = 0.8 > 0.5 -> w_ih redrawn; w_ho carries |0.4 * 0.5| = 0.2: kept.
+    state, out = network.step(params, state, jnp.array([1.0]), choices)
+    assert int(state.resets_last) == 1
+    assert float(state.w_ih[0, 0]) != pytest.approx(0.8)
+    np.testing.assert_allclose(state.w_ho, [[0.5]])
+    np.testing.assert_allclose(state.hidden, [1.0 * float(state.w_ih[0, 0])], rtol=1e-6)
+    assert int(state.resets_total) == 1
+
+
+def test_presynaptic_and_postsynaptic_rules_look_at_node_signals():
+    params, state, choices = _three_node(threshold=0.5, signal_rule="presynaptic")
+    # |input| = 0.6 > 0.5 resets w_ih even though the carried signal 0.48 would not.
+    state, _ = network.step(params, state, jnp.array([0.6]), choices)
+    assert int(state.resets_last) == 1
+    params, state, choices = _three_node(threshold=0.5, signal_rule="postsynaptic")
+    # hidden_prev = 0 and output_prev = 0: nothing resets, whatever the input.
+    state, _ = network.step(params, state, jnp.array([5.0]), choices)
+    assert int(state.resets_last) == 0
+
+
+def test_test_interval_blocks_a_second_reset():
+    params, state, choices = _three_node(threshold=0.1, test_interval=3)
+    resets = []
+    for _ in range(5):
+        state, _ = network.step(params, state, jnp.array([10.0]), choices)
+        resets.append(int((state.resets_last)))
+    # w_ih carries far above threshold every step but may only be redrawn every 4th step;
+    # w_ho too once hidden signals are large.
+    assert resets[0] >= 1
+    w_ih_resets = []
+    params, state, choices = _three_node(threshold=0.1, test_interval=3)
+    previous = float(state.w_ih[0, 0])
+    for _ in range(8):
+        state, _ = network.step(params, state, jnp.array([10.0]), choices)
+        w_ih_resets.append(float(state.w_ih[0, 0]) != previous)
+        previous = float(state.w_ih[0, 0])
+    assert w_ih_resets == [True, False, False, False, True, False, False, False]
+
+
+def test_uniselector_steps_through_its_table():
+    params, state, choices = _three_node(threshold=0.1, weight_distribution="uniselector",
+                                         uniselector_positions=5)
+    start = int(state.position_ih[0, 0])
+    state, _ = network.step(params, state, jnp.array([10.0]), choices)
+    assert int(state.position_ih[0, 0]) == (start + 1) % 5
+    assert float(state.w_ih[0, 0]) == pytest.approx(float(params.uniselector_table[(start + 1) % 5]))
+
+
+@pytest.mark.parametrize("widths, strides, feedback, nodes, connections", [
+    ((4,), (1, 1), False, 7, 4 * 2 + 4 * 1),            # 2 in, 4 hidden, 1 out, full
+    ((6, 6), (3, 3, 3), False, 7 + 12 + 7, 7 * 2 + 12 + 6 * 7 // 3 + 1),
+    ((28, 28), (7, 7, 7), True, 7 + 56 + 7, 28 + 2 * 112 + 2 * 112 + 28),
+])
+def test_topology_counts(widths, strides, feedback, nodes, connections):
+    n_in = 2 if widths == (4,) else 7
+    n_out = 1 if widths == (4,) else 7
+    topo = topology.build(NetworkConfig(hidden_widths=widths, strides=strides, feedback=feedback), n_in, n_out)
+    if widths == (6, 6):
+        # Hand count: input(7)->h1(6) stride 3: pairs with (a - b) % 3 == 0 -> 7*6 / 3 rounded = 14;
+        # h1->h2 stride 3: 12; h2(6)->out(7): 14.
+        connections = 14 + 12 + 14
+    assert topo.nodes == nodes
+    assert topo.connections == connections
+    assert topo.bytes == 8 * connections + 4 * nodes
+
+
+def test_padding_adds_no_connections_and_keeps_results():
+    config = NetworkConfig(hidden_widths=(14,), strides=(7, 7), feedback=True, essential_test="none")
+    padded = config.replace(padded_hidden=40)
+    exact, pad = topology.build(config, 7, 7), topology.build(padded, 7, 7)
+    assert pad.n_hidden_padded == 40 and exact.counts() == pad.counts()
+    choices = network.Choices.of(config)
+    outs = []
+    for topo in (exact, pad):
+        params = network.make_params(config, topo, jax.random.PRNGKey(0))
+        state = network.init_state(params, jax.random.PRNGKey(1), choices)
+        # Same real weights in both (the padded rows/columns are masked to zero).
+        n = exact.n_hidden_padded
+        if topo is pad:
+            ref = network.init_state(network.make_params(config, exact, jax.random.PRNGKey(0)),
+                                     jax.random.PRNGKey(1), choices)
+            state = state.replace(w_ih=state.w_ih.at[:, :n].set(ref.w_ih),
+                                  w_hh=jnp.zeros((40, 40)).at[:n, :n].set(ref.w_hh),
+                                  w_ho=jnp.zeros((40, 7)).at[:n].set(ref.w_ho))
+        _, out = network.step(params, state, jnp.linspace(-0.3, 0.3, 7), choices)
+        outs.append(out)
+    np.testing.assert_allclose(outs[0], outs[1], rtol=1e-6, atol=1e-7)
+
+
+def test_vmapped_and_unbatched_steps_agree_and_keys_decide_resets():
+    config = NetworkConfig()
+    topo = topology.build(config, 7, 7)
+    choices = network.Choices.of(config)
+    params = network.make_params(config, topo, jax.random.PRNGKey(0))
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    states = jax.vmap(network.init_state, in_axes=(None, 0, None))(params, keys, choices)
+    errors = jnp.tile(jnp.linspace(-1.0, 1.0, 7), (4, 1))
+    step = jax.jit(jax.vmap(network.step, in_axes=(None, 0, 0, None)), static_argnums=3)
+    batched_states, batched_out = step(params, states, errors, choices)
+    for i in range(4):
+        single = network.init_state(params, keys[i], choices)
+        single, out = network.step(params, single, errors[i], choices)
+        np.testing.assert_allclose(out, batched_out[i], rtol=1e-5, atol=1e-6)
+        np.testing.assert_array_equal(single.w_ih, batched_states.w_ih[i])
+    again, _ = step(params, states, errors, choices)
+    np.testing.assert_array_equal(again.w_ih, batched_states.w_ih)          # same key, same result
+    assert not np.array_equal(batched_states.w_ih[0], batched_states.w_ih[1])  # other key, other draws
+
+
+@pytest.mark.parametrize("changes, field", [
+    (dict(hidden_widths=()), "network.hidden_widths"),
+    (dict(threshold=-0.1), "network.threshold"),
+    (dict(signal_rule="magic"), "network.signal_rule"),
+    (dict(weight_distribution="cauchy"), "network.weight_distribution"),
+    (dict(strides=(1,)), "network.strides"),
+])
+def test_bad_network_config_names_the_field(changes, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.").replace("[", r"\[")):
+        NetworkConfig(**changes)
+
+
+def test_stride_larger_than_a_layer_is_refused():
+    with pytest.raises(ConfigError, match=r"network\.strides\[1\].*<= 4"):
+        topology.build(NetworkConfig(hidden_widths=(8, 4), strides=(1, 9, 1)), 7, 7)
+
+
+def test_envs_not_divisible_by_devices_is_refused():
+    with pytest.raises(ConfigError, match="envs.*divisible by the device count 4"):
+        validate_devices(RunConfig(envs=6), 4)
+
+
+def test_run_config_json_round_trip():
+    run = RunConfig(envs=8, iterations=300).replace(**{"network.threshold": 0.3, "env.shape": "mixed",
+                                                       "network.hidden_widths": [14], "network.strides": [7, 7]})
+    assert RunConfig.from_json(run.to_json()) == run
