@@ -56,9 +56,11 @@ class NetworkConfig(_Config):
       weights leaving that error input and entering the matching output.
     """
 
-    hidden_widths: Tuple[int, ...] = (28, 28)
-    strides: Tuple[int, ...] = (7, 7, 7)     # input->h1, h1->h2, ..., hL->output
-    feedback: bool = True                    # backward links between hidden layers + recurrence within
+    # Defaults: the best of the first option scan on an H200 (docs/explore_options_v1_h200.json):
+    # one hidden layer split into per-channel blocks (stride 7), no feedback.
+    hidden_widths: Tuple[int, ...] = (7,)
+    strides: Tuple[int, ...] = (7, 7)        # input->h1, h1->h2, ..., hL->output
+    feedback: bool = False                   # backward links between hidden layers + recurrence within
     padded_hidden: int = 0                   # pad the hidden block to this many nodes (0: exact)
     signal_rule: str = "carried"
     threshold: float = 0.5
@@ -66,7 +68,7 @@ class NetworkConfig(_Config):
     weight_distribution: str = "uniform"
     weight_scale: float = 1.0                # U(-s, s), N(0, s^2) or a uniselector table within [-s, s]
     uniselector_positions: int = 25
-    output_gain: float = 1.0
+    output_gain: float = 5.0
     output_mapping: str = "clip"             # motor command = clip/tanh(gain * output) in [-1, 1]
     hidden_clip: float = 10.0                # bound on hidden signals (0: none, the literal linear net)
     essential_test: str = "channel"
