@@ -18,7 +18,7 @@ from netaif_jax.config import NetworkConfig, RunConfig, validate_devices
 def _three_node(**overrides):
     """1 input -> 1 hidden -> 1 output, no feedback: weights w_ih, w_ho set by hand."""
     config = NetworkConfig(hidden_widths=(1,), strides=(1, 1), feedback=False, essential_test="none",
-                           hidden_clip=0.0, output_mapping="none", **overrides)
+                           hidden_clip=0.0, output_mapping="none", output_gain=1.0, **overrides)
     topo = topology.build(config, 1, 1)
     choices = network.Choices.of(config)
     params = network.make_params(config, topo, jax.random.PRNGKey(0))
