@@ -68,7 +68,7 @@ class NetworkConfig(_Config):
     weight_distribution: str = "uniform"
     weight_scale: float = 1.0                # U(-s, s), N(0, s^2) or a uniselector table within [-s, s]
     uniselector_positions: int = 25
-    output_gain: float = 5.0
+    output_gain: float = 10.0
     output_mapping: str = "clip"             # motor command = clip/tanh(gain * output) in [-1, 1]
     hidden_clip: float = 10.0                # bound on hidden signals (0: none, the literal linear net)
     essential_test: str = "channel"

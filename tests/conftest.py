@@ -118,7 +118,8 @@ def case_models(env, case: str, deviation: float, shape_ids, seed: int = 0):
 # ----- the turn task -------------------------------------------------------------------------
 @pytest.fixture(scope="session")
 def turn_env():
-    return envs.make("valve", shape="mixed", case="A", deviation=0.75)
+    # A faster joint-target rate than the default, so a 45 deg wrist turn fits in 40 steps.
+    return envs.make("valve", shape="mixed", case="A", deviation=0.75, action_scale_rad=0.02)
 
 
 @pytest.fixture(scope="session")
@@ -175,7 +176,7 @@ def nan_run(turn_program, turn_batch):
 # ----- the full task (its own reset: arm at home, gripper open) --------------------------------
 @pytest.fixture(scope="session")
 def full_env():
-    return envs.make("valve", task="full", shape="mixed")
+    return envs.make("valve", task="full", shape="mixed", action_scale_rad=0.02)
 
 
 @pytest.fixture(scope="session")

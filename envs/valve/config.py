@@ -117,7 +117,10 @@ class ValveConfig:
     case: str = "default"                  # "default", "A" (all physics random), "B" (motor torque), "C" (less friction)
     deviation: float = 0.0                 # fraction of the default each case deviates by (0.75 in Tables 3-4)
     episode_length: int = 1000             # control steps before a time-out
-    action_scale_rad: float = 0.02         # largest joint-target change per control step, per unit action
+    # Largest joint-target change per control step per unit action: 0.5 rad/s at 100 Hz,
+    # well inside the Lite6's 3.1 rad/s. At 2 rad/s a random controller flings the arm off
+    # the handle before any test can catch it (measured with NetAIF).
+    action_scale_rad: float = 0.005
     reward: str = "dense"
     success_tolerance_deg: float = 0.5
     max_joint_speed_rad_s: float = 50.0    # a state faster than this is a physics blow-up, marked failed
