@@ -129,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from netaif_jax import cli_run
     cli_run.add_commands(sub)
+    from baselines import cli as baseline_cli
+    baseline_cli.add_commands(sub)
     return parser
 
 

@@ -109,6 +109,15 @@ def cmd_run(args) -> int:
 
 
 def format_table(summary: dict) -> str:
+    net = summary["network"]
+    return format_rows(summary) + (
+        f"\nnetwork: {net['nodes']} nodes, {net['connections']} connections, {net['bytes']} bytes; "
+        f"wall {summary['wall_s']:.1f} s (+{summary['compile_s']:.1f} s compile), "
+        f"{summary['env_steps_per_s']:.0f} env steps/s on {summary['device']}")
+
+
+def format_rows(summary: dict) -> str:
+    """The per-shape result table every method prints at the end of a run."""
     rows = [("all", summary)] + list(summary.get("per_shape", {}).items())
     lines = [f"{'shape':<9}{'envs':>6}{'median err':>12}{'p95 err':>10}{'accuracy':>10}"
              f"{'converged':>11}{'iters (median)':>16}"]
@@ -117,10 +126,6 @@ def format_table(summary: dict) -> str:
         lines.append(f"{name:<9}{s['envs']:>6}{s['final_error_deg']['median']:>11.3f}°"
                      f"{s['final_error_deg']['p95']:>9.3f}°{s['accuracy_pct']:>9.2f}%"
                      f"{100 * s['converged_fraction']:>10.1f}%{('-' if it is None else f'{it:.0f}'):>16}")
-    net = summary["network"]
-    lines.append(f"network: {net['nodes']} nodes, {net['connections']} connections, {net['bytes']} bytes; "
-                 f"wall {summary['wall_s']:.1f} s (+{summary['compile_s']:.1f} s compile), "
-                 f"{summary['env_steps_per_s']:.0f} env steps/s on {summary['device']}")
     return "\n".join(lines)
 
 

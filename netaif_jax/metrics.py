@@ -50,3 +50,13 @@ def by_shape(shape_id: np.ndarray, **arrays) -> Dict[str, dict]:
         if keep.any():
             out[shape] = {name: value[keep] for name, value in arrays.items()}
     return out
+
+
+def update_last_outside(last_outside, error_deg, iteration, tolerance_deg):
+    """Per-env convergence bookkeeping (jax or numpy): the last iteration the error was outside.
+
+    An env has converged at iteration last_outside + 1 if its final error is inside the
+    tolerance: it entered the tolerance then and stayed there. Every method uses this.
+    """
+    import jax.numpy as jnp
+    return jnp.where(error_deg > tolerance_deg, iteration, last_outside)

@@ -18,7 +18,7 @@ import numpy as np
 from flax import struct
 
 import envs
-from netaif_jax import control_laws, network, topology
+from netaif_jax import control_laws, metrics, network, topology
 from netaif_jax.config import RunConfig, n_channels, validate_devices, validate_topology
 
 
@@ -92,7 +92,8 @@ class Experiment:
             params, carry.net_state, error, self.choices)
         env_state = jax.vmap(self.env.step_with, in_axes=(in_axes, 0, 0))(models, carry.env_state, command)
         error_deg = jnp.abs(env_state.info["angle_error_deg"])
-        last_outside = jnp.where(error_deg > self.run.tolerance_deg, net_state.iteration, carry.last_outside)
+        last_outside = metrics.update_last_outside(carry.last_outside, error_deg, net_state.iteration,
+                                                   self.run.tolerance_deg)
         carry = carry.replace(env_state=env_state, net_state=net_state, law_state=law_state,
                               last_outside=last_outside)
         return carry, ChunkOutputs(error_deg, net_state.resets_last)

@@ -34,7 +34,9 @@ def _time(fn, *args, repeats: int) -> float:
     return best
 
 
-def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str, deviation: float) -> dict:
+def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str, deviation: float,
+               which: tuple = ("bare", "env", "netaif")) -> dict:
+    """Times the programs named in `which` (bare, env, netaif) at one batch size."""
     import jax
     import jax.numpy as jnp
     from envs.mjx_import import mjx
@@ -71,6 +73,8 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     for name, fn, args in (("bare", bare, (carry.env_state.pipeline_state,)),
                            ("env", env_only, (carry.env_state,)),
                            ("netaif", netaif, (params, carry))):
+        if name not in which:
+            continue
         start = time.perf_counter()
         programs[name] = (jax.jit(fn).lower(*args).compile(), args)
         compile_s[name] = time.perf_counter() - start
@@ -81,6 +85,9 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
         result[f"{name}_physics_steps_per_s"] = n_envs * iterations * n_sub / seconds
         result[f"{name}_s"] = seconds
     result["env_over_bare"] = result["env_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
+    result["network"] = experiment.topology.counts()
+    if "netaif" not in which:
+        return result
     result["netaif_over_env"] = result["netaif_physics_steps_per_s"] / result["env_physics_steps_per_s"]
     result["netaif_over_bare"] = result["netaif_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
     flops_total = rollout._flops(programs["netaif"][0]) / n_envs
@@ -89,11 +96,10 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
         "network": experiment.network_flops_per_iteration(params, carry),
         "estimate": "XLA cost analysis (pre-fusion); a scan body is counted once",
     }
-    result["network"] = experiment.topology.counts()
     return result
 
 
-def main() -> int:
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, nargs="+", default=[4096, 16384])
     parser.add_argument("--iterations", type=int, default=200)
@@ -102,17 +108,24 @@ def main() -> int:
     parser.add_argument("--case", default="A")
     parser.add_argument("--deviation", type=float, default=0.75)
     parser.add_argument("--out", default=None)
-    args = parser.parse_args()
+    parser.add_argument("--which", nargs="+", default=["bare", "env", "netaif"],
+                        help="programs to time: bare, env, netaif")
+    args = parser.parse_args(argv)
     runtime.configure()
     import jax
     import mujoco
     rows = []
     for n in args.envs:
-        row = bench_size(n, args.iterations, args.repeats, args.shape, args.case, args.deviation)
+        row = bench_size(n, args.iterations, args.repeats, args.shape, args.case, args.deviation,
+                         tuple(args.which))
         rows.append(row)
-        print(f"envs {n:>6}: bare {row['bare_physics_steps_per_s']:>12,.0f}  env {row['env_physics_steps_per_s']:>12,.0f}"
-              f"  netaif {row['netaif_physics_steps_per_s']:>12,.0f} physics steps/s | env/bare {row['env_over_bare']:.3f}"
-              f"  netaif/env {row['netaif_over_env']:.3f}  netaif/bare {row['netaif_over_bare']:.3f}", flush=True)
+        line = f"envs {n:>6}: bare {row['bare_physics_steps_per_s']:>12,.0f}  env {row['env_physics_steps_per_s']:>12,.0f}"
+        if "netaif" in args.which:
+            line += f"  netaif {row['netaif_physics_steps_per_s']:>12,.0f}"
+        line += f" physics steps/s | env/bare {row['env_over_bare']:.3f}"
+        if "netaif" in args.which:
+            line += f"  netaif/env {row['netaif_over_env']:.3f}  netaif/bare {row['netaif_over_bare']:.3f}"
+        print(line, flush=True)
     report = {"device": jax.devices()[0].device_kind, "platform": jax.devices()[0].platform,
               "jax": jax.__version__, "mujoco": mujoco.__version__,
               "date": time.strftime("%Y-%m-%d"), "shape": args.shape, "case": args.case,

@@ -192,7 +192,8 @@ class ValveEnv(Env):
         reward, angle_term, effort_term = self._reward(info, action)
         reward = jnp.where(frozen, 0.0, reward)
         done = jnp.maximum(state.done, failed_now.astype(jnp.float32))
-        metrics = self._metrics(info, angle_term, effort_term, failed_now.astype(jnp.float32))
+        # Keep keys wrappers added (brax's EvalWrapper puts 'reward' in at reset).
+        metrics = {**state.metrics, **self._metrics(info, angle_term, effort_term, failed_now.astype(jnp.float32))}
         return state.replace(pipeline_state=data, obs=self._observation(data, info), reward=reward,
                              done=done, metrics=metrics, info=info)
 

@@ -1,0 +1,38 @@
+"""The classical floor: a joint-space proportional-derivative law on the control-law error.
+
+action = clip(kp * error - kd * joint velocity), with the very error vector NetAIF gets
+(netaif_jax.control_laws). Actions are joint-target deltas, so the proportional term acts
+as an integrator on the position servo: the error is driven to zero, not to an offset.
+It needs no training.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+
+from envs.config_util import check_range
+from netaif_jax import control_laws
+from netaif_jax.config import ControlLawConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class PDConfig:
+    kp: float = 5.0
+    kd: float = 0.0    # on arm joint velocities, rad/s; the position servos already damp
+
+    def __post_init__(self):
+        check_range("pd.kp", self.kp, 0.0, low_inclusive=False)
+        check_range("pd.kd", self.kd, 0.0)
+
+
+def make_policy(env, pd: PDConfig, law: ControlLawConfig):
+    """Returns `policy(model, env_state, law_state) -> (action [7], law_state)` for one env."""
+    def policy(model, env_state, law_state):
+        error, law_state = control_laws.error(env, model, env_state, law_state, law)
+        qvel = env_state.pipeline_state.qvel[env.index["arm_qvel"]]
+        damping = jnp.concatenate([qvel, jnp.zeros(1)])
+        return jnp.clip(pd.kp * error - pd.kd * damping, -1.0, 1.0), law_state
+    return policy

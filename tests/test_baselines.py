@@ -1,0 +1,55 @@
+"""Baselines on the real valve env: the brax shim, the PD floor, and a tiny real PPO run.
+
+CPU-sized: PPO trains 2,000 env steps on 4 envs (brax's real trainer, ~3 min to compile
+on 2 cores) and is evaluated by the same harness as every other method.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from baselines import compat, evaluate, pd
+from envs.valve.config import SHAPES, ValveConfig
+from netaif_jax.config import ControlLawConfig
+
+
+def test_compat_shim_provides_device_put_replicated():
+    compat.install()
+    replicated = jax.device_put_replicated(jnp.arange(3.0), jax.local_devices()[:1])
+    np.testing.assert_array_equal(np.asarray(replicated), [[0.0, 1.0, 2.0]])
+    assert compat.install() is False  # idempotent: already there now
+
+
+def test_pd_turns_every_grasped_valve_to_within_one_degree():
+    config = ValveConfig(shape="mixed")
+    env = envs.make("valve", config)
+    policy = pd.make_policy(env, pd.PDConfig(), ControlLawConfig())
+    result = evaluate.evaluate(config, policy, lambda key: jnp.zeros((), jnp.int32), n_envs=3,
+                               iterations=300, key=jax.random.PRNGKey(0), tolerance_deg=0.5, env=env)
+    errors = dict(zip((SHAPES[i] for i in result["shape_id"]), result["final_error_deg"]))
+    assert errors["square"] < 1.0, errors
+    assert max(errors.values()) < 1.0, errors
+    assert not result["failed"].any()
+    summary = evaluate.summary(result, config.target_deg)
+    assert summary["accuracy_pct"] > 97.0 and set(summary["per_shape"]) == set(SHAPES)
+
+
+def test_ppo_trains_and_evaluates_through_the_shared_harness():
+    from baselines import rl
+    config = ValveConfig(shape="mixed", case="A", deviation=0.75)
+    env = envs.make("valve", config)
+    seen = []
+    make_policy, params, hyper, _ = rl.train(
+        "ppo", env, seed=0, progress=lambda step, metrics: seen.append((step, dict(metrics))),
+        overrides=dict(num_timesteps=2000, num_envs=4, episode_length=50, unroll_length=5, batch_size=4,
+                       num_minibatches=2, num_updates_per_batch=1, num_evals=2, num_eval_envs=4))
+    assert seen[-1][0] >= 2000                        # it really stepped the env that far
+    assert np.isfinite(seen[-1][1]["eval/episode_reward"])
+    assert rl.param_bytes(params) > 10_000 and hyper["num_envs"] == 4
+    result = evaluate.evaluate(config, rl.policy_for_evaluation(make_policy, params), lambda key: key,
+                               n_envs=3, iterations=20, key=jax.random.PRNGKey(1), tolerance_deg=0.5, env=env)
+    assert result["final_error_deg"].shape == (3,) and np.isfinite(result["final_error_deg"]).all()
+    assert sorted(result["shape_id"].tolist()) == [0, 1, 2]
