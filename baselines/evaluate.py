@@ -65,13 +65,4 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
 
 def summary(result: dict, target_deg: float) -> dict:
     """The shared summary block (same keys as `netaif run`), overall and per shape."""
-    out = metrics.summarize(result["final_error_deg"], result["converged"], result["iterations_to_convergence"],
-                            target_deg, result["failed"])
-    split = metrics.by_shape(result["shape_id"], final_error_deg=result["final_error_deg"],
-                             converged=result["converged"],
-                             iterations_to_convergence=result["iterations_to_convergence"],
-                             failed=result["failed"])
-    out["per_shape"] = {shape: metrics.summarize(v["final_error_deg"], v["converged"],
-                                                 v["iterations_to_convergence"], target_deg, v["failed"])
-                        for shape, v in split.items()}
-    return out
+    return metrics.summarize_by_shape(result, target_deg)

@@ -64,16 +64,7 @@ def cmd_run(args) -> int:
     progress.close()
 
     summary = {"config": run.to_dict(), "method": "netaif"}
-    summary.update(metrics.summarize(result["final_error_deg"], result["converged"],
-                                     result["iterations_to_convergence"], run.env.target_deg,
-                                     result["failed"]))
-    split = metrics.by_shape(result["shape_id"], final_error_deg=result["final_error_deg"],
-                             converged=result["converged"],
-                             iterations_to_convergence=result["iterations_to_convergence"],
-                             failed=result["failed"])
-    summary["per_shape"] = {shape: metrics.summarize(v["final_error_deg"], v["converged"],
-                                                     v["iterations_to_convergence"], run.env.target_deg,
-                                                     v["failed"]) for shape, v in split.items()}
+    summary.update(metrics.summarize_by_shape(result, run.env.target_deg))
     summary["network"] = experiment.topology.counts()
     summary["flops"] = {
         "estimate": "XLA cost analysis, pre-fusion, one scan body times iterations",

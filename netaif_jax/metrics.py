@@ -52,6 +52,19 @@ def by_shape(shape_id: np.ndarray, **arrays) -> Dict[str, dict]:
     return out
 
 
+def summarize_by_shape(result: dict, target_deg: float) -> dict:
+    """summarize() over all envs plus a 'per_shape' block, from per-env result arrays.
+
+    `result` needs final_error_deg, converged, iterations_to_convergence, failed, shape_id.
+    """
+    keys = ("final_error_deg", "converged", "iterations_to_convergence", "failed")
+    out = summarize(*(result[k] for k in keys[:3]), target_deg, result["failed"])
+    split = by_shape(result["shape_id"], **{k: result[k] for k in keys})
+    out["per_shape"] = {shape: summarize(*(v[k] for k in keys[:3]), target_deg, v["failed"])
+                        for shape, v in split.items()}
+    return out
+
+
 def update_last_outside(last_outside, error_deg, iteration, tolerance_deg):
     """Per-env convergence bookkeeping (jax or numpy): the last iteration the error was outside.
 

@@ -41,16 +41,11 @@ def main() -> int:
                                      "iterations": args.iterations, "chunk": 500, **overrides})
         start = time.perf_counter()
         result = rollout.run_chunks(rollout.Experiment(run), jax.random.PRNGKey(run.seed))
-        split = metrics.by_shape(result["shape_id"], final_error_deg=result["final_error_deg"],
-                                 converged=result["converged"],
-                                 iterations_to_convergence=result["iterations_to_convergence"],
-                                 failed=result["failed"])
+        summary = metrics.summarize_by_shape(result, run.env.target_deg)
         rows[name] = {
             "overrides": overrides,
-            "all": metrics.summarize(result["final_error_deg"], result["converged"],
-                                     result["iterations_to_convergence"], run.env.target_deg, result["failed"]),
-            "per_shape": {s: metrics.summarize(v["final_error_deg"], v["converged"], v["iterations_to_convergence"],
-                                               run.env.target_deg, v["failed"]) for s, v in split.items()},
+            "all": {k: v for k, v in summary.items() if k != "per_shape"},
+            "per_shape": summary["per_shape"],
             "wall_s": result["wall_s"], "compile_s": result["compile_s"],
             "env_steps_per_s": run.envs * run.iterations / result["wall_s"],
             "total_s": time.perf_counter() - start,
