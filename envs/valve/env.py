@@ -53,6 +53,16 @@ def observation_slice(name: str) -> slice:
     raise KeyError(f"unknown observation field {name!r}; known: {[f for f, _ in OBSERVATION_FIELDS]}")
 
 
+def angle_reward(abs_error_deg: jax.Array, config: ValveConfig) -> jax.Array:
+    """The goal term of the reward, a function of |desired - achieved| only (HER relabels it).
+
+    dense: -|error| / target; sparse: -1 outside the success tolerance, else 0.
+    """
+    if config.reward == "sparse":
+        return -(abs_error_deg > config.success_tolerance_deg).astype(jnp.float32)
+    return -abs_error_deg / config.target_deg
+
+
 class ValveEnv(Env):
     """A Lite6-like arm with a parallel gripper turning a hinged valve to a target angle."""
 
@@ -255,12 +265,10 @@ class ValveEnv(Env):
         Sparse (FetchReach-style, as in the paper's RL runs): -1 per step until within tolerance.
         """
         cfg = self.config
-        error_deg = jnp.abs(info["angle_error_deg"])
-        effort = 1e-3 * jnp.sum(action ** 2)
+        angle_term = angle_reward(jnp.abs(info["angle_error_deg"]), cfg)
         if cfg.reward == "sparse":
-            angle_term = -(error_deg > cfg.success_tolerance_deg).astype(jnp.float32)
             return angle_term, angle_term, jnp.zeros(())
-        angle_term = -error_deg / cfg.target_deg
+        effort = 1e-3 * jnp.sum(action ** 2)
         reward = angle_term - effort
         if cfg.task == "full":
             reward = reward - 5.0 * jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"])

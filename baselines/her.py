@@ -1,0 +1,46 @@
+"""Hindsight experience replay for the valve task: relabel goals with achieved valve angles.
+
+The goal (target angle) and the error to it are part of the flat observation
+(envs/valve/env.py OBSERVATION_FIELDS), and the goal reward is a function of (achieved,
+desired) only (`angle_reward`), so a stored transition can be given a new goal without
+touching the physics. This module holds just that relabelling, as a pure function over a
+batch of brax `Transition`s; it composes with brax's replay buffer at sampling time.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from envs.valve.config import ValveConfig
+from envs.valve.env import angle_reward, observation_slice
+
+GOAL = observation_slice("target_angle_rad")
+ACHIEVED = observation_slice("observed_valve_angle_rad")
+ERROR = observation_slice("observed_angle_error_rad")
+
+
+def with_goal(observation: jax.Array, goal_rad: jax.Array) -> jax.Array:
+    """Observation [..., D] with its goal set to goal_rad [...] and the angle error recomputed."""
+    achieved = observation[..., ACHIEVED][..., 0]
+    observation = observation.at[..., GOAL].set(goal_rad[..., None])
+    return observation.at[..., ERROR].set((goal_rad - achieved)[..., None])
+
+
+def relabel(transitions, key: jax.Array, config: ValveConfig, probability: float = 0.8):
+    """Gives a fraction `probability` of a transition batch [B] a hindsight goal.
+
+    The new goal is the angle the valve reached at the end of the transition (the 'final
+    state' of that step), so the relabelled transition succeeds by construction; the reward
+    becomes angle_reward(|new goal - achieved|) and the effort term is kept as it was.
+    """
+    achieved_next = transitions.next_observation[..., ACHIEVED][..., 0]
+    old_goal = transitions.observation[..., GOAL][..., 0]
+    use = jax.random.uniform(key, old_goal.shape) < probability
+    goal = jnp.where(use, achieved_next, old_goal)
+    old_term = angle_reward(jnp.abs(jnp.degrees(old_goal - achieved_next)), config)
+    new_term = angle_reward(jnp.abs(jnp.degrees(goal - achieved_next)), config)
+    reward = transitions.reward - old_term + new_term
+    return transitions._replace(observation=with_goal(transitions.observation, goal),
+                                next_observation=with_goal(transitions.next_observation, goal),
+                                reward=reward)

@@ -1,0 +1,75 @@
+"""HER relabelling on a hand-made transition batch, and the annealed OU noise process."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.training.types import Transition
+
+from baselines import her, noise
+from envs.valve.config import ValveConfig
+from envs.valve.env import OBSERVATION_SIZE
+
+
+def _batch():
+    """Two transitions: goal -45 deg; the valve reached -10 deg and -30 deg at the step's end."""
+    obs = jnp.zeros((2, OBSERVATION_SIZE))
+    goal = math.radians(-45.0)
+    achieved_before = jnp.radians(jnp.array([-8.0, -28.0]))
+    achieved_after = jnp.radians(jnp.array([-10.0, -30.0]))
+    obs = her.with_goal(obs.at[:, her.ACHIEVED].set(achieved_before[:, None]), jnp.full(2, goal))
+    next_obs = her.with_goal(obs.at[:, her.ACHIEVED].set(achieved_after[:, None]), jnp.full(2, goal))
+    effort = jnp.array([-0.001, -0.002])
+    config = ValveConfig()
+    reward = -jnp.abs(jnp.array([-35.0, -15.0])) / 45.0 + effort  # env's dense reward for the old goal
+    return Transition(observation=obs, action=jnp.zeros((2, 7)), reward=reward, discount=jnp.ones(2),
+                      next_observation=next_obs, extras={}), effort, config
+
+
+def test_relabelled_goal_is_the_achieved_angle_and_reward_follows():
+    batch, effort, config = _batch()
+    out = her.relabel(batch, jax.random.PRNGKey(0), config, probability=1.0)
+    np.testing.assert_allclose(out.observation[:, her.GOAL][:, 0], np.radians([-10.0, -30.0]), rtol=1e-6)
+    np.testing.assert_allclose(out.next_observation[:, her.GOAL][:, 0], np.radians([-10.0, -30.0]), rtol=1e-6)
+    # Errors recomputed as goal - achieved: 0 after the step, -2 deg before it.
+    np.testing.assert_allclose(out.next_observation[:, her.ERROR][:, 0], [0.0, 0.0], atol=1e-7)
+    np.testing.assert_allclose(np.degrees(out.observation[:, her.ERROR][:, 0]), [-2.0, -2.0], atol=1e-5)
+    # Achieved the new goal exactly: the goal term is 0, only the effort term remains.
+    np.testing.assert_allclose(out.reward, effort, atol=1e-6)
+
+
+def test_relabel_probability_zero_changes_nothing_and_sparse_reward_uses_tolerance():
+    batch, effort, config = _batch()
+    same = her.relabel(batch, jax.random.PRNGKey(0), config, probability=0.0)
+    for a, b in zip(jax.tree_util.tree_leaves(same), jax.tree_util.tree_leaves(batch)):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    sparse = ValveConfig(reward="sparse")
+    batch = batch._replace(reward=jnp.array([-1.0, -1.0]))   # both far from -45: sparse -1
+    out = her.relabel(batch, jax.random.PRNGKey(0), sparse, probability=1.0)
+    np.testing.assert_allclose(out.reward, [0.0, 0.0])       # relabelled: success
+
+
+def test_ou_noise_is_mean_reverting_and_its_scale_anneals():
+    config = noise.OUConfig(theta=0.2, sigma_start=0.4, sigma_end=0.1, anneal_steps=100)
+    assert float(noise.sigma(config, 0)) == pytest.approx(0.4)
+    assert float(noise.sigma(config, 50)) == pytest.approx(0.25)
+    assert float(noise.sigma(config, 1000)) == pytest.approx(0.1)
+    # Without diffusion (sigma 0) the process decays geometrically towards 0.
+    quiet = noise.OUConfig(theta=0.2, sigma_start=0.0, sigma_end=0.0, anneal_steps=1)
+    x = noise.step(quiet, jnp.ones(3), jax.random.PRNGKey(0), 0)
+    np.testing.assert_allclose(x, 0.8 * np.ones(3), rtol=1e-6)
+    # Stationary spread: sd = sigma / sqrt(2 theta - theta^2) for this discretisation.
+    keys = jax.random.split(jax.random.PRNGKey(1), 20000)
+
+    def body(x, key):
+        x = noise.step(config, x, key, 1000)
+        return x, x
+    _, xs = jax.lax.scan(body, jnp.zeros(()), keys)
+    expected_sd = 0.1 / math.sqrt(2 * 0.2 - 0.2 ** 2)
+    assert float(jnp.std(xs[2000:])) == pytest.approx(expected_sd, rel=0.1)
+    assert float(jnp.abs(jnp.mean(xs[2000:]))) < 0.05
+    np.testing.assert_array_equal(noise.perturb(jnp.array([0.9, -0.9]), jnp.array([0.5, -0.5])), [1.0, -1.0])
