@@ -11,8 +11,7 @@ import json
 import os
 import sys
 
-METHODS = ("ppo", "sac", "pd")
-NOT_YET = ("sac-noise", "sac-her", "sac-her-noise")
+METHODS = ("ppo", "sac", "sac-noise", "sac-her", "sac-her-noise", "pd")
 
 
 def cmd_baseline(args) -> int:
@@ -90,7 +89,7 @@ def cmd_baseline(args) -> int:
 
 def add_commands(sub) -> None:
     p = sub.add_parser("baseline", help="train and evaluate a baseline (ppo, sac, pd) on the valve env")
-    p.add_argument("method", help="ppo, sac or pd (sac-noise, sac-her, sac-her-noise: not yet)")
+    p.add_argument("method", help=", ".join(METHODS))
     p.add_argument("--shape", default="mixed")
     p.add_argument("--task", default="turn")
     p.add_argument("--case", default="default")

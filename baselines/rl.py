@@ -8,13 +8,15 @@ returned so the summary records them.
 
 from __future__ import annotations
 
-import functools
+import contextlib
 import time
-from typing import Callable, Dict, Tuple
+import types
+from typing import Callable, Dict, Optional, Tuple
 
 import jax
+import jax.numpy as jnp
 
-from baselines import compat
+from baselines import compat, her, noise
 
 compat.install()  # brax 0.14.2 calls jax.device_put_replicated, removed in jax 0.10
 
@@ -30,22 +32,99 @@ SAC_DEFAULTS: Dict = dict(num_timesteps=5_000_000, num_envs=128, episode_length=
                           max_replay_size=1_048_576)
 
 
-def train(method: str, env, seed: int, overrides: Dict, progress: Callable | None = None
+METHODS = ("ppo", "sac", "sac-noise", "sac-her", "sac-her-noise")
+
+
+def train(method: str, env, seed: int, overrides: Dict, progress: Callable | None = None,
+          ou: Optional[noise.OUConfig] = None, her_probability: float = 0.8
           ) -> Tuple[Callable, object, Dict, float]:
-    """Trains `method` ('ppo' or 'sac') on `env`. Returns (make_policy, params, hyperparameters, wall_s)."""
+    """Trains `method` on `env`. Returns (make_policy, params, hyperparameters, wall_s).
+
+    sac-noise adds annealed OU noise to SAC's own exploration (a wrapper between brax's
+    domain-randomization and episode wrappers); sac-her relabels sampled replay batches with
+    achieved goals (a replay-buffer subclass); sac-her-noise does both.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown RL method {method!r}; allowed: {', '.join(METHODS)}")
     if method == "ppo":
         from brax.training.agents.ppo import train as trainer
         hyper = {**PPO_DEFAULTS, **overrides}
-    elif method == "sac":
+    else:
         from brax.training.agents.sac import train as trainer
         hyper = {**SAC_DEFAULTS, **overrides}
-    else:
-        raise ValueError(f"unknown RL method {method!r}; allowed: 'ppo', 'sac'")
+    extra = {}
+    recorded = dict(hyper)
+    if method.endswith("noise"):
+        ou = ou or noise.OUConfig()
+        extra["wrap_env_fn"] = _wrap_with_ou_noise(ou)
+        recorded["ou_noise"] = ou.__dict__
+    use_her = "her" in method
+    if use_her:
+        recorded["her_probability"] = her_probability
     start = time.perf_counter()
-    make_policy, params, _ = trainer.train(
-        environment=env, seed=seed, randomization_fn=env.brax_randomization_fn(),
-        progress_fn=progress or (lambda *_: None), **hyper)
-    return make_policy, params, hyper, time.perf_counter() - start
+    with (_her_replay(env.config, her_probability) if use_her else contextlib.nullcontext()):
+        make_policy, params, _ = trainer.train(
+            environment=env, seed=seed, randomization_fn=env.brax_randomization_fn(),
+            progress_fn=progress or (lambda *_: None), **hyper, **extra)
+    return make_policy, params, recorded, time.perf_counter() - start
+
+
+@contextlib.contextmanager
+def _her_replay(config, probability: float):
+    """Within the block, brax SAC's replay buffer relabels every sampled batch (baselines/her.py).
+
+    brax builds its UniformSamplingQueue inside sac.train, so the only seam is the module it
+    looks the class up in; the original is restored on exit.
+    """
+    from brax.training import replay_buffers
+    from brax.training.agents.sac import train as sac_train
+
+    class HindsightQueue(replay_buffers.UniformSamplingQueue):
+        def sample_internal(self, buffer_state):
+            buffer_state, batch = super().sample_internal(buffer_state)
+            key = jax.random.fold_in(buffer_state.key, 1)
+            return buffer_state, her.relabel(batch, key, config, probability)
+
+    patched = types.SimpleNamespace(**vars(replay_buffers))
+    patched.UniformSamplingQueue = HindsightQueue
+    original = sac_train.replay_buffers
+    sac_train.replay_buffers = patched
+    try:
+        yield
+    finally:
+        sac_train.replay_buffers = original
+
+
+def _wrap_with_ou_noise(ou: noise.OUConfig):
+    """brax's training wrap with an OU-noise layer right after the (randomized) vmap."""
+    from brax.envs.base import Wrapper
+    from brax.envs.wrappers import training as wrappers
+
+    class OUNoise(Wrapper):
+        def reset(self, rng):
+            state = self.env.reset(rng)
+            batch = rng.shape[0]
+            state.info["ou_noise"] = jnp.zeros((batch, self.env.action_size))
+            state.info["ou_key"] = jax.random.split(rng[0], batch)
+            # Per env (brax vmaps every info leaf); each holds the global env-step count.
+            state.info["ou_env_steps"] = jnp.zeros(batch)
+            return state
+
+        def step(self, state, action):
+            keys = jax.vmap(jax.random.split)(state.info["ou_key"])
+            steps = state.info["ou_env_steps"]
+            sample = jax.vmap(lambda n, k, t: noise.step(ou, n, k, t))(state.info["ou_noise"], keys[:, 1], steps)
+            state = self.env.step(state, noise.perturb(action, sample))
+            state.info.update(ou_noise=sample, ou_key=keys[:, 0], ou_env_steps=steps + sample.shape[0])
+            return state
+
+    def wrap(env, episode_length, action_repeat, randomization_fn=None):
+        env = (wrappers.DomainRandomizationVmapWrapper(env, randomization_fn) if randomization_fn
+               else wrappers.VmapWrapper(env))
+        env = OUNoise(env)
+        env = wrappers.EpisodeWrapper(env, episode_length, action_repeat)
+        return wrappers.AutoResetWrapper(env)
+    return wrap
 
 
 def policy_for_evaluation(make_policy: Callable, params, deterministic: bool = True):
@@ -64,5 +143,3 @@ def param_bytes(params) -> int:
     return int(sum(x.size * x.dtype.itemsize for x in jax.tree_util.tree_leaves(params)
                    if hasattr(x, "dtype")))
 
-
-identity_key = functools.partial(lambda key: key)
