@@ -59,7 +59,7 @@ class NetworkConfig(_Config):
     # Defaults: the best of the first option scan on an H200 (docs/explore_options_v1_h200.json):
     # one hidden layer split into per-channel blocks (stride 7), no feedback.
     hidden_widths: Tuple[int, ...] = (7,)
-    strides: Tuple[int, ...] = (7, 7)        # input->h1, h1->h2, ..., hL->output
+    strides: Tuple[int, ...] = (7, 7)        # input->h1, h1->h2, ..., hL->output (or one for all)
     feedback: bool = False                   # backward links between hidden layers + recurrence within
     padded_hidden: int = 0                   # pad the hidden block to this many nodes (0: exact)
     signal_rule: str = "carried"
@@ -82,10 +82,14 @@ class NetworkConfig(_Config):
                  "needs at least one hidden layer (a non-empty list of widths)")
         for k, width in enumerate(self.hidden_widths):
             check_positive_int(f"network.hidden_widths[{k}]", width)
+        if isinstance(self.strides, tuple) and len(self.strides) == 1:
+            # One stride for every connection: lets a sweep vary the layer count alone.
+            object.__setattr__(self, "strides", self.strides * (len(self.hidden_widths) + 1))
         if not isinstance(self.strides, tuple) or len(self.strides) != len(self.hidden_widths) + 1:
             fail("network.strides", self.strides,
                  f"needs one stride per connection: {len(self.hidden_widths) + 1} for "
-                 f"{len(self.hidden_widths)} hidden layers (input->h1, ..., hL->output)")
+                 f"{len(self.hidden_widths)} hidden layers (input->h1, ..., hL->output), "
+                 "or a single stride for all")
         for k, stride in enumerate(self.strides):
             check_positive_int(f"network.strides[{k}]", stride)
         if not isinstance(self.feedback, bool):

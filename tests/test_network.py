@@ -149,7 +149,7 @@ def test_vmapped_and_unbatched_steps_agree_and_keys_decide_resets():
     (dict(threshold=-0.1), "network.threshold"),
     (dict(signal_rule="magic"), "network.signal_rule"),
     (dict(weight_distribution="cauchy"), "network.weight_distribution"),
-    (dict(strides=(1,)), "network.strides"),
+    (dict(strides=(1, 1, 1)), "network.strides"),
 ])
 def test_bad_network_config_names_the_field(changes, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.").replace("[", r"\[")):
