@@ -59,3 +59,15 @@ def test_bad_run_options_fail_before_compiling(capsys):
     assert "network.signal_rule" in capsys.readouterr().err
     assert cli.main(["run", "--set", "network.strides=[9, 1]", "--out", "/tmp/never"]) == 2
     assert "network.strides[0]" in capsys.readouterr().err
+
+
+def test_netaif_turns_grasped_square_valves_inside_tolerance():
+    """End to end on the real scene: 3 grasped square valves, default options, 2,000 iterations."""
+    run = RunConfig(envs=3, iterations=2000, chunk=500, seed=0)
+    assert run.env.shape == "square" and run.env.task == "turn"
+    result = rollout.run_chunks(rollout.Experiment(run), jax.random.PRNGKey(run.seed))
+    assert result["converged"].all(), result["final_error_deg"]
+    assert result["final_error_deg"].max() < run.tolerance_deg
+    assert (result["iterations_to_convergence"] > 0).all()
+    assert (result["iterations_to_convergence"] <= run.iterations).all()
+    assert not result["failed"].any()
