@@ -60,7 +60,6 @@ def cmd_env_check(args) -> int:
     from netaif_jax import runtime
     runtime.configure()
     import jax
-    import jax.numpy as jnp
     import numpy as np
     import envs
     from envs.valve import randomization

@@ -28,7 +28,7 @@ import pytest  # noqa: E402
 
 import envs  # noqa: E402
 from envs.valve import randomization  # noqa: E402
-from envs.valve.config import SHAPES, ValveConfig  # noqa: E402
+from envs.valve.config import SHAPES  # noqa: E402
 
 T_STEPS = 100                 # control steps per rollout
 BLOCK_CASES = (("default", 0.0), ("A", 0.75), ("B", 0.75), ("C", 0.95))
