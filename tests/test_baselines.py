@@ -53,3 +53,16 @@ def test_ppo_trains_and_evaluates_through_the_shared_harness():
                                n_envs=3, iterations=20, key=jax.random.PRNGKey(1), tolerance_deg=0.5, env=env)
     assert result["final_error_deg"].shape == (3,) and np.isfinite(result["final_error_deg"]).all()
     assert sorted(result["shape_id"].tolist()) == [0, 1, 2]
+
+
+def test_pd_on_the_full_task_reaches_grasps_and_turns_every_shape():
+    """The full-task control law (reach -> descend -> grasp -> turn) is sound: PD finishes it."""
+    config = ValveConfig(task="full", shape="mixed")
+    env = envs.make("valve", config)
+    policy = pd.make_policy(env, pd.PDConfig(), ControlLawConfig())
+    result = evaluate.evaluate(config, policy, lambda key: jnp.zeros((), jnp.int32), n_envs=3,
+                               iterations=1500, key=jax.random.PRNGKey(0), tolerance_deg=0.5, env=env)
+    assert result["converged"].all(), result["final_error_deg"]
+    assert result["final_error_deg"].max() < 0.5
+    # It had to reach and grasp first: nothing converges before the gripper got there.
+    assert (result["iterations_to_convergence"] > 250).all(), result["iterations_to_convergence"]
