@@ -31,6 +31,10 @@ def run_config_from_args(args):
             changes[field] = value
     if args.shape is not None:
         changes["env.shape"] = shape
+    if args.chunk is None and args.iterations is not None:
+        import math
+        # The progress-bar chunk must divide the budget; keep it <= the default.
+        changes["chunk"] = math.gcd(args.iterations, base.chunk)
     for assignment in args.set or []:
         key, sep, value = assignment.partition("=")
         if not sep:

@@ -162,6 +162,8 @@ class RunConfig(_Config):
         check_positive_int("seed", self.seed, minimum=0)
         check_range("tolerance_deg", self.tolerance_deg, 0.0, low_inclusive=False)
         check_positive_int("chunk", self.chunk)
+        if self.iterations % min(self.chunk, self.iterations):
+            fail("chunk", self.chunk, f"must divide iterations={self.iterations} (one compiled chunk program)")
         check_positive_int("trace_every", self.trace_every, minimum=0)
         check_positive_int("devices", self.devices, minimum=0)
 

@@ -155,10 +155,7 @@ def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] =
     """
     run = experiment.run
     init_fn, advance_fn, compile_s = experiment.compile(key)
-    chunk = min(run.chunk, run.iterations)
-    if run.iterations % chunk:
-        from envs.config_util import fail
-        fail("chunk", run.chunk, f"must divide iterations={run.iterations}")
+    chunk = min(run.chunk, run.iterations)  # RunConfig checked that it divides iterations
     if start is None:
         params, carry = init_fn(key)
         done = 0
