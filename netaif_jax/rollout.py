@@ -31,6 +31,7 @@ class Carry:
     law_state: jax.Array          # [B] int32 sub-goal
     last_outside: jax.Array       # [B] int32, last iteration with |error| > tolerance
     model_keys: jax.Array         # [B, 2] keys the per-env models are rebuilt from
+    shape_ids: jax.Array          # [B] int32 handle shape of each env (so batches can be concatenated)
 
 
 class ChunkOutputs(NamedTuple):
@@ -58,8 +59,9 @@ class Experiment:
             uniselector_table=0)
 
     # ----- pure pieces --------------------------------------------------------------------
-    def models(self, model_keys):
-        return self.env.randomize(model_keys)
+    def models(self, model_keys, shape_ids):
+        """(batched mjx.Model, in_axes) for per-env keys [B, 2] and handle shapes [B]."""
+        return self.env.randomize(model_keys, shape_ids)
 
     def params(self, key: jax.Array) -> network.NetworkParams:
         """Batched params: shared masks, one uniselector table per env [B, U]."""
@@ -72,14 +74,15 @@ class Experiment:
         env_key, net_key, param_key = jax.random.split(key, 3)
         n = self.run.envs
         model_keys, reset_keys = jnp.split(jax.random.split(env_key, 2 * n), 2)
-        models, in_axes = self.models(model_keys)
+        shape_ids = jnp.asarray(self.env.default_shape_ids(n), jnp.int32)
+        models, in_axes = self.models(model_keys, shape_ids)
         env_state = jax.vmap(self.env.reset_with, in_axes=(in_axes, 0))(models, reset_keys)
         params = self.params(param_key)
         net_state = jax.vmap(network.init_state, in_axes=(self.params_in_axes, 0, None))(
             params, jax.random.split(net_key, n), self.choices)
         carry = Carry(env_state=env_state, net_state=net_state,
                       law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
-                      model_keys=model_keys)
+                      model_keys=model_keys, shape_ids=shape_ids)
         return params, carry
 
     def iterate(self, params, carry: Carry, models, in_axes):
@@ -100,7 +103,7 @@ class Experiment:
 
     def advance(self, params, carry: Carry, n_iterations: int):
         """`n_iterations` iterations under one lax.scan. Returns (Carry, ChunkOutputs [n, B])."""
-        models, in_axes = self.models(carry.model_keys)
+        models, in_axes = self.models(carry.model_keys, carry.shape_ids)
         return jax.lax.scan(lambda c, _: self.iterate(params, c, models, in_axes), carry, None,
                             length=n_iterations)
 

@@ -55,7 +55,7 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     init = jax.jit(experiment.init).lower(key).compile()
     params, carry = init(key)
     compile_s["init"] = time.perf_counter() - start
-    models, in_axes = experiment.models(carry.model_keys)  # eager: in_axes must stay Python ints
+    models, in_axes = experiment.models(carry.model_keys, carry.shape_ids)  # eager: in_axes must stay Python ints
 
     def bare(data):
         step = jax.vmap(mjx.step, in_axes=(in_axes, 0))

@@ -113,6 +113,10 @@ class ValveEnv(Env):
         """(batched model, in_axes) for keys [B, 2]: shapes and the config's case. See randomization.py."""
         return randomization.randomize(self.sys, rng, self.config, shape_ids)
 
+    def default_shape_ids(self, n_envs: int):
+        """Handle shape per env [B] for this config: fixed, or cycling for 'mixed'."""
+        return randomization.shape_ids_for(self.config, n_envs)
+
     def brax_randomization_fn(self):
         """`randomization_fn(sys, rng)` for brax.training, with this env's config."""
         return lambda sys, rng: randomization.randomize(sys, rng, self.config)
