@@ -125,10 +125,12 @@ class Experiment:
         """Compiles init and the chunk program once. Returns (init_fn, advance_fn, compile_s)."""
         start = time.perf_counter()
         init_fn = jax.jit(self.init).lower(key).compile()
-        params, carry = init_fn(key)
+        # Shapes only: the chunk program compiles without running init a second time.
+        params, carry = jax.eval_shape(self.init, key)
         sharding = self.sharding()
         if sharding is not None:
-            carry = jax.device_put(carry, sharding)
+            carry = jax.tree_util.tree_map(
+                lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), carry)
         chunk = min(self.run.chunk, self.run.iterations)
         advance_fn = jax.jit(lambda p, c: self.advance(p, c, chunk)).lower(params, carry).compile()
         return init_fn, advance_fn, time.perf_counter() - start
