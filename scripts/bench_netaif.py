@@ -5,6 +5,8 @@
 For each batch size, three compiled programs over the same per-env models and start state:
   bare:    vmapped mjx.step, n_substeps per control step (the physical ceiling);
   env:     the ValveEnv step with zero actions;
+  law:     control law + env step, command = clip(error) (splits the loop's overhead into
+           control law and network);
   netaif:  control law + NetAIF network step + env step (the real loop).
 Each is timed over `--repeats` runs after a warm-up. Ratios are within one process, so they
 hold on a noisy machine. Also reports XLA's FLOP estimates per iteration (pre-fusion).
@@ -35,12 +37,12 @@ def _time(fn, *args, repeats: int) -> float:
 
 
 def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str, deviation: float,
-               which: tuple = ("bare", "env", "netaif")) -> dict:
-    """Times the programs named in `which` (bare, env, netaif) at one batch size."""
+               which: tuple = ("bare", "env", "law", "netaif")) -> dict:
+    """Times the programs named in `which` (bare, env, law, netaif) at one batch size."""
     import jax
     import jax.numpy as jnp
     from envs.mjx_import import mjx
-    from netaif_jax import rollout
+    from netaif_jax import control_laws, rollout
     from netaif_jax.config import RunConfig
 
     run = RunConfig().replace(**{"env.shape": shape, "env.case": case, "env.deviation": deviation,
@@ -66,12 +68,22 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
         zeros = jnp.zeros((n_envs, env.action_size))
         return jax.lax.scan(lambda s, _: (step(models, s, zeros), None), state, None, length=iterations)[0]
 
+    def law_only(carry):
+        def one(c, _):
+            error, law_state = jax.vmap(
+                lambda m, s, p: control_laws.error(env, m, s, p, run.control_law), in_axes=(in_axes, 0, 0))(
+                models, c.env_state, c.law_state)
+            state = jax.vmap(env.step_with, in_axes=(in_axes, 0, 0))(models, c.env_state, jnp.clip(error, -1, 1))
+            return c.replace(env_state=state, law_state=law_state), None
+        return jax.lax.scan(one, carry, None, length=iterations)[0]
+
     def netaif(params, carry):
         return experiment.advance(params, carry, iterations)[0]
 
     programs = {}
     for name, fn, args in (("bare", bare, (carry.env_state.pipeline_state,)),
                            ("env", env_only, (carry.env_state,)),
+                           ("law", law_only, (carry,)),
                            ("netaif", netaif, (params, carry))):
         if name not in which:
             continue
@@ -89,6 +101,9 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     if "netaif" not in which:
         return result
     result["netaif_over_env"] = result["netaif_physics_steps_per_s"] / result["env_physics_steps_per_s"]
+    if "law" in which:
+        result["law_over_env"] = result["law_physics_steps_per_s"] / result["env_physics_steps_per_s"]
+        result["netaif_over_law"] = result["netaif_physics_steps_per_s"] / result["law_physics_steps_per_s"]
     result["netaif_over_bare"] = result["netaif_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
     flops_total = rollout._flops(programs["netaif"][0]) / n_envs
     result["flops_per_iteration"] = {
@@ -108,8 +123,8 @@ def main(argv=None) -> int:
     parser.add_argument("--case", default="A")
     parser.add_argument("--deviation", type=float, default=0.75)
     parser.add_argument("--out", default=None)
-    parser.add_argument("--which", nargs="+", default=["bare", "env", "netaif"],
-                        help="programs to time: bare, env, netaif")
+    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif"],
+                        help="programs to time: bare, env, law, netaif")
     args = parser.parse_args(argv)
     runtime.configure()
     import jax
@@ -125,6 +140,8 @@ def main(argv=None) -> int:
         line += f" physics steps/s | env/bare {row['env_over_bare']:.3f}"
         if "netaif" in args.which:
             line += f"  netaif/env {row['netaif_over_env']:.3f}  netaif/bare {row['netaif_over_bare']:.3f}"
+        if "law_over_env" in row:
+            line += f"  law/env {row['law_over_env']:.3f}  netaif/law {row['netaif_over_law']:.3f}"
         print(line, flush=True)
     report = {"device": jax.devices()[0].device_kind, "platform": jax.devices()[0].platform,
               "jax": jax.__version__, "mujoco": mujoco.__version__,
