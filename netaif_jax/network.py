@@ -174,9 +174,42 @@ def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Ar
             jnp.broadcast_to(bad_out[None, :], (n_hidden, n_out))), reference
 
 
+class Candidates(NamedTuple):
+    """One iteration's candidate redraws: a value (and uniselector position) for every weight.
+
+    Shapes as the weights: [I, H], [H, H], [H, O]. Only the entries that reset are used.
+    """
+
+    w_ih: jax.Array
+    w_hh: jax.Array
+    w_ho: jax.Array
+    position_ih: jax.Array
+    position_hh: jax.Array
+    position_ho: jax.Array
+
+
+def draw_candidates(params: NetworkParams, state: NetworkState, choices: Choices) -> Candidates:
+    """The random half of an iteration: candidates from fold_in(state.key, state.iteration)."""
+    key = jax.random.fold_in(state.key, state.iteration)
+    k_ih, k_hh, k_ho = jax.random.split(key, 3)
+    drawn = [new_weight_value(k, w.shape, params, pos, choices) for k, w, pos in zip(
+        (k_ih, k_hh, k_ho), (state.w_ih, state.w_hh, state.w_ho),
+        (state.position_ih, state.position_hh, state.position_ho))]
+    return Candidates(drawn[0][0], drawn[1][0], drawn[2][0], drawn[0][1], drawn[1][1], drawn[2][1])
+
+
 def step(params: NetworkParams, state: NetworkState, prediction_error: jax.Array,
          choices: Choices) -> Tuple[NetworkState, jax.Array]:
     """One iteration of Algorithm 1. prediction_error: [I]. Returns (new state, motor command [O]).
+
+    = apply(params, state, prediction_error, draw_candidates(params, state, choices), choices).
+    """
+    return apply(params, state, prediction_error, draw_candidates(params, state, choices), choices)
+
+
+def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Array,
+          candidates: Candidates, choices: Choices) -> Tuple[NetworkState, jax.Array]:
+    """The deterministic half of an iteration, given its candidate redraws.
 
     Lines 3-4: the inputs are the prediction error (desired - current).
     Lines 5-9: every weight whose associated signal exceeds the threshold (and is not in its
@@ -185,8 +218,6 @@ def step(params: NetworkParams, state: NetworkState, prediction_error: jax.Array
     Lines 14-16: outputs = hidden @ W_ho become the motor commands (scaled and bounded).
     """
     inputs = prediction_error
-    key = jax.random.fold_in(state.key, state.iteration)
-    k_ih, k_hh, k_ho = jax.random.split(key, 3)
     signals = associated_signals(state, inputs, choices)
     essential, reference = _essential_redraw(params, state, inputs, choices)
 
@@ -194,12 +225,13 @@ def step(params: NetworkParams, state: NetworkState, prediction_error: jax.Array
     weights = (state.w_ih, state.w_hh, state.w_ho)
     positions = (state.position_ih, state.position_hh, state.position_ho)
     refractory = (state.refractory_ih, state.refractory_hh, state.refractory_ho)
+    values = (candidates.w_ih, candidates.w_hh, candidates.w_ho)
+    value_positions = (candidates.position_ih, candidates.position_hh, candidates.position_ho)
     new_w, new_pos, new_ref = [], [], []
     resets = jnp.zeros((), jnp.int32)
-    for k, mask, w, pos, ref, signal, forced in zip(
-            (k_ih, k_hh, k_ho), masks, weights, positions, refractory, signals, essential):
+    for mask, w, pos, ref, signal, forced, candidate, candidate_pos in zip(
+            masks, weights, positions, refractory, signals, essential, values, value_positions):
         reset = (mask > 0) & (((signal > params.threshold) & (ref == 0)) | forced)
-        candidate, candidate_pos = new_weight_value(k, w.shape, params, pos, choices)
         new_w.append(jnp.where(reset, candidate * mask, w))
         new_pos.append(jnp.where(reset, candidate_pos, pos))
         new_ref.append(jnp.where(reset, params.test_interval, jnp.maximum(ref - 1, 0)))
