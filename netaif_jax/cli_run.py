@@ -44,8 +44,19 @@ def run_config_from_args(args):
     return base.replace(**changes)
 
 
+def _check_checkpoint_every(args, run) -> None:
+    from envs.config_util import fail
+    every = args.checkpoint_every
+    if every is None:
+        return
+    chunk = min(run.chunk, run.iterations)
+    if every <= 0 or every % chunk:
+        fail("--checkpoint-every", every, f"must be a positive multiple of the chunk ({chunk} iterations)")
+
+
 def cmd_run(args) -> int:
     run = run_config_from_args(args)
+    _check_checkpoint_every(args, run)
     from netaif_jax import runtime
     runtime.configure()
     import jax
@@ -63,7 +74,33 @@ def cmd_run(args) -> int:
           f"task={run.env.task}, case={run.env.case} (compiling...)", file=sys.stderr)
     progress = tqdm(total=run.iterations, desc="iterations", unit="it", file=sys.stderr,
                     disable=args.quiet)
-    result = rollout.run_chunks(experiment, jax.random.PRNGKey(run.seed), progress=progress)
+    start, on_chunk = None, None
+    checkpoint_dir = os.path.join(args.out, "checkpoints")
+    if args.resume or args.checkpoint_every:
+        from netaif_jax import checkpoint
+    if args.resume:
+        if checkpoint.latest_step(checkpoint_dir) is None:
+            print(f"netaif run: --resume: no checkpoint in {checkpoint_dir}, starting fresh", file=sys.stderr)
+        else:
+            params, carry, done, _ = checkpoint.restore(checkpoint_dir, experiment)
+            from envs.config_util import fail
+            if done > run.iterations:
+                fail("iterations", run.iterations, f"must be >= the {done} iterations the checkpoint has done")
+            if (run.iterations - done) % min(run.chunk, run.iterations):
+                fail("chunk", run.chunk, f"must divide the {run.iterations - done} iterations left after the checkpoint")
+            print(f"netaif run: resuming at iteration {done} from {checkpoint_dir}", file=sys.stderr)
+            start = (params, carry, done)
+            progress.update(done)
+    if args.checkpoint_every:
+        mgr = checkpoint.manager(checkpoint_dir)
+        counts = experiment.topology.counts()
+
+        def on_chunk(params, carry, done):
+            if done % args.checkpoint_every == 0 or done == run.iterations:
+                checkpoint.save(mgr, done, params, carry, run, counts)
+
+    result = rollout.run_chunks(experiment, jax.random.PRNGKey(run.seed), progress=progress,
+                                start=start, on_chunk=on_chunk)
     progress.close()
 
     summary = {"config": run.to_dict(), "method": "netaif"}
@@ -79,7 +116,9 @@ def cmd_run(args) -> int:
     }
     summary["wall_s"] = result["wall_s"]
     summary["compile_s"] = result["compile_s"]
-    summary["env_steps_per_s"] = run.envs * run.iterations / max(result["wall_s"], 1e-9)
+    resumed_from = start[2] if start is not None else 0
+    summary["resumed_from_iteration"] = resumed_from
+    summary["env_steps_per_s"] = run.envs * (run.iterations - resumed_from) / max(result["wall_s"], 1e-9)
     summary["physics_steps_per_s"] = summary["env_steps_per_s"] * run.env.scene.n_substeps
     summary["device"] = jax.devices()[0].device_kind
     summary["jax_version"] = jax.__version__
@@ -140,4 +179,10 @@ def add_commands(sub) -> None:
     run.add_argument("--out", default="runs/latest")
     run.add_argument("--json", action="store_true")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--checkpoint-every", dest="checkpoint_every", type=int, default=None, metavar="K",
+                     help="save an orbax checkpoint to OUT/checkpoints every K iterations (a multiple "
+                          "of the chunk) and at the end")
+    run.add_argument("--resume", action="store_true",
+                     help="continue from the newest checkpoint in OUT/checkpoints (same config; "
+                          "--iterations may grow)")
     run.set_defaults(func=cmd_run)
