@@ -15,12 +15,39 @@ from __future__ import annotations
 
 from typing import Tuple
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
+from flax import struct
 
 from netaif_jax.config import ControlLawConfig
 
 PHASES = ("reach", "descend", "grasp", "turn")  # sub-goals of the full task, in order
+
+
+@struct.dataclass
+class LawGains:
+    """ControlLawConfig's numbers as float32 arrays, so runs carry them and sweeps vmap them.
+
+    The laws below read gains by attribute name, so they take a ControlLawConfig (Python
+    floats, e.g. the PD baseline) or a LawGains (arrays: [] for one env, [B] batched).
+    """
+
+    angle_gain: jax.Array
+    position_gain: jax.Array
+    damping: jax.Array
+    gripper_gain: jax.Array
+    approach_height_m: jax.Array
+    reach_tolerance_m: jax.Array
+    align_tolerance_deg: jax.Array
+
+    @classmethod
+    def of(cls, config: ControlLawConfig, batch: int | None = None) -> "LawGains":
+        """Gains of `config`: scalars, or broadcast to [batch]."""
+        shape = () if batch is None else (batch,)
+        return cls(**{f.name: jnp.full(shape, getattr(config, f.name), jnp.float32)
+                      for f in dataclasses.fields(ControlLawConfig)})
 
 
 def _ik_step(env, model, env_state, position_error_m, rotation_error_rad, law: ControlLawConfig):

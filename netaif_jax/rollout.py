@@ -32,6 +32,20 @@ class Carry:
     last_outside: jax.Array       # [B] int32, last iteration with |error| > tolerance
     model_keys: jax.Array         # [B, 2] keys the per-env models are rebuilt from
     shape_ids: jax.Array          # [B] int32 handle shape of each env (so batches can be concatenated)
+    law_gains: control_laws.LawGains  # [B] per field: each env's control-law gains (sweeps vary them)
+
+
+@struct.dataclass
+class Template:
+    """One configuration's numbers, unbatched: what a sweep stacks to vmap over configs.
+
+    network: NetworkParams (masks, threshold, gains; the uniselector table in it is a
+    placeholder, init draws one per env from the run key); law: the control-law gains.
+    Configurations with the same static key (Experiment.static_key) differ only here.
+    """
+
+    network: network.NetworkParams
+    law: control_laws.LawGains
 
 
 class ChunkOutputs(NamedTuple):
@@ -42,7 +56,9 @@ class ChunkOutputs(NamedTuple):
 class Experiment:
     """The static half of a run: env, topology and compiled-program choices for a RunConfig."""
 
-    def __init__(self, run: RunConfig, env=None):
+    def __init__(self, run: RunConfig, env=None, per_env_params: bool = False):
+        """per_env_params: every params field has a leading env axis (a sweep's batch of
+        configurations, see concat_trials); otherwise masks and numbers are shared."""
         self.run = run
         self.env = env if env is not None else envs.make("valve", run.env)
         channels = n_channels()
@@ -52,45 +68,101 @@ class Experiment:
         self.n_devices = n_devices
         self.topology = topology.build(run.network, channels, channels)
         self.choices = network.Choices.of(run.network)
-        self._template_params = network.make_params(run.network, self.topology, jax.random.PRNGKey(0))
+        self._template = None
+        template_params = network.make_params(run.network, self.topology, jax.random.PRNGKey(0))
         # Masks and numeric hyperparameters are shared by the batch; each network has its own
         # uniselector table. (A sweep batches every field instead.)
-        self.params_in_axes = jax.tree_util.tree_map(lambda _: None, self._template_params).replace(
-            uniselector_table=0)
+        self.params_in_axes = jax.tree_util.tree_map(lambda _: 0 if per_env_params else None,
+                                                     template_params).replace(uniselector_table=0)
+
+    def static_key(self, run: Optional[RunConfig] = None) -> str:
+        """What must match for configurations to share this experiment's compiled programs:
+        everything but the numbers in Template (topology masks, thresholds, gains) and the seed."""
+        run = run or self.run
+        net = run.network
+        padded = max(net.padded_hidden, sum(net.hidden_widths))
+        if run is self.run:
+            padded = self.topology.n_hidden_padded
+        static = run.replace(seed=0, control_law=type(run.control_law)()).to_dict()
+        static["network"] = {"choices": list(network.Choices.of(net)), "padded_hidden": padded}
+        import json
+        return json.dumps(static, sort_keys=True)
+
+    def template(self, run: Optional[RunConfig] = None) -> Template:
+        """The Template of `run` (default: this experiment's); it must share static_key()."""
+        if run is None or run is self.run:
+            if self._template is None:
+                self._template = self._make_template(self.run, self.topology)
+            return self._template
+        if self.static_key(run) != self.static_key():
+            raise ValueError("configuration does not share this experiment's static key "
+                             "(categorical options, padded hidden size, env, batch and budget must match)")
+        channels = n_channels()
+        return self._make_template(run, topology.build(run.network.replace(
+            padded_hidden=self.topology.n_hidden_padded), channels, channels))
+
+    @staticmethod
+    def _make_template(run: RunConfig, topo) -> Template:
+        return Template(network=network.make_params(run.network, topo, jax.random.PRNGKey(0)),
+                        law=control_laws.LawGains.of(run.control_law))
 
     # ----- pure pieces --------------------------------------------------------------------
     def models(self, model_keys, shape_ids):
         """(batched mjx.Model, in_axes) for per-env keys [B, 2] and handle shapes [B]."""
         return self.env.randomize(model_keys, shape_ids)
 
-    def params(self, key: jax.Array) -> network.NetworkParams:
-        """Batched params: shared masks, one uniselector table per env [B, U]."""
+    def params(self, key: jax.Array, template: network.NetworkParams) -> network.NetworkParams:
+        """Batched params: the template's masks and numbers, one uniselector table per env [B, U]."""
         keys = jax.random.split(key, self.run.envs)
-        tables = jax.vmap(lambda k: network.make_params(self.run.network, self.topology, k).uniselector_table)(keys)
-        return self._template_params.replace(uniselector_table=tables)
+        scale = template.weight_scale
+        tables = jax.vmap(lambda k: jax.random.uniform(
+            k, (self.run.network.uniselector_positions,), minval=-scale, maxval=scale))(keys)
+        return template.replace(uniselector_table=tables)
 
-    def init(self, key: jax.Array):
-        """(params, Carry) for run key `key`. Each env's network gets its own key."""
+    def init(self, key: jax.Array, template: Optional[Template] = None):
+        """(params, Carry) for run key `key` and the numbers of `template` (default: the run's).
+
+        Each env's network gets its own key. The template is an argument, not a constant, so
+        one compiled init serves every configuration with the same static key.
+        """
+        template = self.template() if template is None else template
         env_key, net_key, param_key = jax.random.split(key, 3)
         n = self.run.envs
         model_keys, reset_keys = jnp.split(jax.random.split(env_key, 2 * n), 2)
         shape_ids = jnp.asarray(self.env.default_shape_ids(n), jnp.int32)
         models, in_axes = self.models(model_keys, shape_ids)
         env_state = jax.vmap(self.env.reset_with, in_axes=(in_axes, 0))(models, reset_keys)
-        params = self.params(param_key)
+        params = self.params(param_key, template.network)
         net_state = jax.vmap(network.init_state, in_axes=(self.params_in_axes, 0, None))(
             params, jax.random.split(net_key, n), self.choices)
         carry = Carry(env_state=env_state, net_state=net_state,
                       law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
-                      model_keys=model_keys, shape_ids=shape_ids)
+                      model_keys=model_keys, shape_ids=shape_ids,
+                      law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
         return params, carry
+
+    def concat_trials(self, params, carry: Carry):
+        """vmap(init) over T configurations -> one batch of T * envs, trial-major.
+
+        Returns params for Experiment(run with envs=T*envs, per_env_params=True) and the
+        flat Carry: trial t's envs are rows t*envs ... (t+1)*envs - 1.
+        """
+        n = self.run.envs
+
+        def flat(x):  # [T, n, ...] -> [T*n, ...]
+            return x.reshape((x.shape[0] * n,) + x.shape[2:])
+
+        def per_env(x, axis):  # shared per trial [T, ...] -> [T*n, ...]
+            return flat(x) if axis == 0 else jnp.repeat(x, n, axis=0)
+
+        params = jax.tree_util.tree_map(per_env, params, self.params_in_axes)
+        return params, jax.tree_util.tree_map(flat, carry)
 
     def iterate(self, params, carry: Carry, models, in_axes):
         """One NetAIF iteration for the whole batch: error -> network -> env."""
-        law = self.run.control_law
         error, law_state = jax.vmap(
-            lambda m, s, p: control_laws.error(self.env, m, s, p, law), in_axes=(in_axes, 0, 0))(
-            models, carry.env_state, carry.law_state)
+            lambda m, s, p, g: control_laws.error(self.env, m, s, p, g), in_axes=(in_axes, 0, 0, 0))(
+            models, carry.env_state, carry.law_state, carry.law_gains)
         net_state, command = jax.vmap(network.step, in_axes=(self.params_in_axes, 0, 0, None))(
             params, carry.net_state, error, self.choices)
         env_state = jax.vmap(self.env.step_with, in_axes=(in_axes, 0, 0))(models, carry.env_state, command)
@@ -124,9 +196,11 @@ class Experiment:
     def compile(self, key: jax.Array):
         """Compiles init and the chunk program once. Returns (init_fn, advance_fn, compile_s)."""
         start = time.perf_counter()
-        init_fn = jax.jit(self.init).lower(key).compile()
+        template = self.template()
+        init_compiled = jax.jit(self.init).lower(key, template).compile()
+        init_fn = lambda k: init_compiled(k, template)  # noqa: E731
         # Shapes only: the chunk program compiles without running init a second time.
-        params, carry = jax.eval_shape(self.init, key)
+        params, carry = jax.eval_shape(self.init, key, template)
         sharding = self.sharding()
         if sharding is not None:
             carry = jax.tree_util.tree_map(
