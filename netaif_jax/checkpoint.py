@@ -63,8 +63,12 @@ def read_record(directory: str, step: Optional[int] = None) -> dict:
     return mgr.restore(step, args=ocp.args.Composite(record=ocp.args.JsonRestore()))["record"]
 
 
-def restore(directory: str, experiment, step: Optional[int] = None) -> Tuple[object, object, int, dict]:
+def restore(directory: str, experiment, step: Optional[int] = None,
+            template: Optional[tuple] = None) -> Tuple[object, object, int, dict]:
     """(params, carry, iterations_done, record) of a checkpoint, shaped for `experiment`.
+
+    template: (params, carry) arrays or ShapeDtypeStructs of this experiment, if at hand
+    (else traced from experiment.init, which costs an MJX trace).
 
     Refuses a checkpoint written by another config (names the first fields that differ);
     only RESUMABLE_CHANGES (budget, chunking) may differ.
@@ -84,7 +88,7 @@ def restore(directory: str, experiment, step: Optional[int] = None) -> Tuple[obj
         raise ConfigError(f"checkpoint {directory!r} was written by a different config "
                           f"(differs in {', '.join(differ[:5])}); resume with the same config "
                           "or use another --out")
-    params, carry = jax.eval_shape(experiment.init, jax.random.PRNGKey(0))
+    params, carry = template or jax.eval_shape(experiment.init, jax.random.PRNGKey(0))
     template = {"params": params, "carry": carry}
     paths, abstract = _flat(template)
     if paths != record.get("leaves"):

@@ -1,8 +1,9 @@
 """orbax checkpoints of a NetAIF run: bit-exact round trip, and a resumed run equals an uninterrupted one.
 
-One tiny real run (2 grasped square valves, 100 iterations in chunks of 50) through
-`netaif run --checkpoint-every 50`; the compiled programs come from the persistent cache
-after the first run.
+One tiny real run (2 grasped square valves, 100 iterations in chunks of 50), checkpointed
+after each chunk; then `netaif run --resume --checkpoint-every 50` continues it from the
+first checkpoint. (Each run costs an MJX trace of ~15 s on CPU; the persistent cache saves
+the XLA compile.)
 """
 
 from __future__ import annotations
@@ -34,65 +35,60 @@ def _leaves_equal(a, b) -> None:
 
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
-    out = tmp_path_factory.mktemp("uninterrupted")
-    assert cli.main(ARGS + ["--out", str(out)]) == 0
-    return out
+    """The run in process, checkpointed after each 50-iteration chunk: (experiment, result, dir)."""
+    directory = tmp_path_factory.mktemp("uninterrupted") / "checkpoints"
+    run = RunConfig(envs=2, iterations=100, chunk=50, seed=5)
+    experiment = rollout.Experiment(run)
+    mgr = checkpoint.manager(str(directory))
+    saved = {}
+
+    def on_chunk(params, carry, done):
+        checkpoint.save(mgr, done, params, carry, run, experiment.topology.counts())
+        saved[done] = jax.device_get((params, carry))
+
+    result = rollout.run_chunks(experiment, jax.random.PRNGKey(run.seed), on_chunk=on_chunk)
+    return experiment, result, saved, directory
 
 
-@pytest.fixture(scope="module")
-def experiment(uninterrupted):
-    run = RunConfig.from_json((uninterrupted / "config.json").read_text())
-    return rollout.Experiment(run)
+def test_checkpoint_round_trip_is_bit_exact(uninterrupted):
+    experiment, result, saved, directory = uninterrupted
+    assert checkpoint.latest_step(str(directory)) == 100
+    for step in (50, 100):
+        params, carry, done, record = checkpoint.restore(str(directory), experiment, step=step,
+                                                         template=saved[step])
+        assert done == step and record["iterations_done"] == step
+        assert record["topology"] == {"nodes": 21, "connections": 14, "bytes": 196}
+        assert RunConfig.from_dict(record["config"]) == experiment.run
+        _leaves_equal(params, saved[step][0])
+        _leaves_equal(carry, saved[step][1])  # env state, network state (incl. keys), law state, ...
+        assert int(np.asarray(carry.net_state.iteration)[0]) == step
+    _leaves_equal(carry, result["carry"])
 
 
-@pytest.fixture(scope="module")
-def reference(experiment):
-    """The same run in process, without the CLI: the arrays a checkpoint must reproduce."""
-    return rollout.run_chunks(experiment, jax.random.PRNGKey(experiment.run.seed))
-
-
-def test_checkpoint_round_trip_is_bit_exact(uninterrupted, experiment, reference):
-    directory = str(uninterrupted / "checkpoints")
-    assert checkpoint.latest_step(directory) == 100
-    params, carry, done, record = checkpoint.restore(directory, experiment)
-    assert done == 100 and record["iterations_done"] == 100
-    assert record["topology"] == {"nodes": 21, "connections": 14, "bytes": 196}
-    assert RunConfig.from_dict(record["config"]) == experiment.run
-    _leaves_equal(params, reference["params"])
-    _leaves_equal(carry, reference["carry"])  # env state, network state (incl. keys), law state, ...
-    assert int(np.asarray(carry.net_state.iteration)[0]) == 100
-    # And save -> restore of those arrays again, into a fresh manager.
-    again = uninterrupted / "again"
-    checkpoint.save(checkpoint.manager(str(again)), 100, params, carry, experiment.run,
-                    experiment.topology.counts())
-    params2, carry2, _, _ = checkpoint.restore(str(again), experiment)
-    _leaves_equal(params2, params)
-    _leaves_equal(carry2, carry)
-
-
-def test_resumed_run_equals_uninterrupted_run_bit_for_bit(uninterrupted, experiment, tmp_path):
+def test_resumed_run_equals_uninterrupted_run_bit_for_bit(uninterrupted, tmp_path):
+    experiment, result, saved, directory = uninterrupted
     # A run that "stopped" after its first checkpoint: only step 50 is on disk.
-    shutil.copytree(uninterrupted / "checkpoints" / "50", tmp_path / "checkpoints" / "50")
+    shutil.copytree(directory / "50", tmp_path / "checkpoints" / "50")
     assert cli.main(ARGS + ["--resume", "--out", str(tmp_path)]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["resumed_from_iteration"] == 50
-    a = pd.read_parquet(uninterrupted / "per_env.parquet")
-    b = pd.read_parquet(tmp_path / "per_env.parquet")
-    pd.testing.assert_frame_equal(a, b, check_exact=True)
-    _, carry_a, _, _ = checkpoint.restore(str(uninterrupted / "checkpoints"), experiment, step=100)
-    _, carry_b, done, _ = checkpoint.restore(str(tmp_path / "checkpoints"), experiment)
-    assert done == 100
-    _leaves_equal(carry_b, carry_a)
-    assert float(np.abs(np.asarray(carry_a.env_state.info["angle_error_deg"])).max()) > 0  # a real state
+    per_env = pd.read_parquet(tmp_path / "per_env.parquet")
+    np.testing.assert_array_equal(per_env["final_error_deg"].to_numpy(),
+                                  result["final_error_deg"].astype(np.float64))
+    np.testing.assert_array_equal(per_env["resets_total"].to_numpy(), result["resets_total"])
+    _, carry, done, _ = checkpoint.restore(str(tmp_path / "checkpoints"), experiment, template=saved[100])
+    assert done == 100  # the resumed CLI run checkpointed its end
+    _leaves_equal(carry, saved[100][1])
+    assert float(np.abs(np.asarray(carry.env_state.info["angle_error_deg"])).max()) > 0  # a real state
 
 
 def test_resume_refuses_a_checkpoint_of_another_config(uninterrupted):
-    other = rollout.Experiment(RunConfig.from_json((uninterrupted / "config.json").read_text()).replace(
-        **{"network.threshold": 0.3}))
+    experiment, _, saved, directory = uninterrupted
+    other = rollout.Experiment(experiment.run.replace(**{"network.threshold": 0.3}))
     with pytest.raises(ConfigError, match="network.threshold"):
-        checkpoint.restore(str(uninterrupted / "checkpoints"), other)
+        checkpoint.restore(str(directory), other, template=saved[100])
     with pytest.raises(ConfigError, match="no checkpoint"):
-        checkpoint.restore(str(uninterrupted / "nowhere"), other)
+        checkpoint.restore(str(directory.parent / "nowhere"), other)
 
 
 def test_checkpoint_every_must_be_a_multiple_of_the_chunk(capsys):
