@@ -128,6 +128,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from netaif_jax import cli_run
     cli_run.add_commands(sub)
+    from netaif_jax import cli_deploy
+    cli_deploy.add_commands(sub)
     from baselines import cli as baseline_cli
     baseline_cli.add_commands(sub)
     return parser
@@ -137,9 +139,10 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     from envs.config_util import ConfigError
+    from netaif_jax.deploy import ArtifactError
     try:
         return args.func(args)
-    except ConfigError as error:
+    except (ConfigError, ArtifactError) as error:
         print(f"netaif: error: {error}", file=sys.stderr)
         return 2
 

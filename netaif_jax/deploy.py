@@ -1,0 +1,452 @@
+"""The NetAIF controller runtime for robots: NumPy only, no JAX, no MuJoCo.
+
+`Controller.load("controller.netaif")` reads a deployment artifact (a safetensors file:
+little-endian tensors plus a JSON manifest in its metadata, never pickle), checks its
+format version and sha256 checksum, and `controller.step(observation) -> motor command`
+runs the task control law (own forward kinematics for the grip-site Jacobian) and
+Algorithm 1 on edge lists. It must never import jax, mujoco or anything in `envs/`: a test
+runs it where `import jax` fails.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import struct
+import time
+from typing import Callable, Dict, Optional, Tuple
+
+import numpy as np
+
+FORMAT = "netaif-controller"
+FORMAT_VERSION = 1
+# Manifest keys the runtime needs, as dotted paths: a file lacking one is refused by name.
+REQUIRED_KEYS = (
+    "format", "format_version", "topology.n_inputs", "topology.n_hidden", "topology.n_outputs",
+    "options.signal_rule", "options.weight_distribution", "options.output_mapping",
+    "options.essential_test", "options.uniselector_positions", "options.threshold",
+    "options.weight_scale", "options.output_gain", "options.hidden_clip", "options.test_interval",
+    "options.essential_interval", "options.essential_shrink", "options.essential_floor",
+    "control_law.task", "control_law.angle_gain", "control_law.position_gain", "control_law.damping",
+    "control_law.gripper_gain", "kinematics.bodies", "kinematics.site_pos", "observation.fields",
+    "action.size", "action.finger_target_delta_m_per_unit", "action.finger_target_range_m",
+    "action.initial_finger_target_m", "control_dt_s", "source.config_sha256",
+)
+REQUIRED_TENSORS = ("edge_src", "edge_dst", "weights", "positions", "uniselector_table",
+                    "exported_hidden", "exported_output", "exported_essential_reference",
+                    "exported_refractory")
+_DTYPES = {"F32": np.float32, "F64": np.float64, "I32": np.int32, "I16": np.int16, "I64": np.int64,
+           "U8": np.uint8}
+_DTYPE_NAMES = {np.dtype(v): k for k, v in _DTYPES.items()}
+
+
+class ArtifactError(ValueError):
+    """A controller file that must not be run: the message says what is wrong with it."""
+
+
+# ----- the file format ------------------------------------------------------------------------
+def checksum(manifest: dict, tensors: Dict[str, np.ndarray]) -> str:
+    """sha256 of the canonical manifest JSON and every tensor (name, dtype, shape, bytes), by name."""
+    digest = hashlib.sha256(_canonical(manifest))
+    for name in sorted(tensors):
+        array = np.ascontiguousarray(tensors[name])
+        digest.update(f"{name}|{_DTYPE_NAMES[array.dtype]}|{list(array.shape)}|".encode())
+        digest.update(array.astype(array.dtype.newbyteorder("<"), copy=False).tobytes())
+    return digest.hexdigest()
+
+
+def _canonical(manifest: dict) -> bytes:
+    return json.dumps(manifest, sort_keys=True, separators=(",", ":")).encode()
+
+
+def write_artifact(path: str, manifest: dict, tensors: Dict[str, np.ndarray]) -> int:
+    """Writes a safetensors file with the manifest and its checksum in `__metadata__`. Returns bytes."""
+    header: Dict[str, object] = {"__metadata__": {"netaif_manifest": _canonical(manifest).decode(),
+                                                  "netaif_sha256": checksum(manifest, tensors)}}
+    offset, blobs = 0, []
+    for name in sorted(tensors):
+        array = np.ascontiguousarray(tensors[name])
+        blob = array.astype(array.dtype.newbyteorder("<"), copy=False).tobytes()
+        header[name] = {"dtype": _DTYPE_NAMES[array.dtype], "shape": list(array.shape),
+                        "data_offsets": [offset, offset + len(blob)]}
+        offset += len(blob)
+        blobs.append(blob)
+    text = json.dumps(header, separators=(",", ":")).encode()
+    text += b" " * (-len(text) % 8)  # safetensors pads the header to 8 bytes
+    data = struct.pack("<Q", len(text)) + text + b"".join(blobs)
+    with open(path, "wb") as f:
+        f.write(data)
+    return len(data)
+
+
+def read_artifact(path: str) -> Tuple[dict, Dict[str, np.ndarray]]:
+    """(manifest, tensors) of a controller file, after checking format, version, checksum and keys."""
+    with open(path, "rb") as f:
+        data = f.read()
+    where = f"controller file {path!r}"
+    if len(data) < 8:
+        raise ArtifactError(f"{where} is {len(data)} bytes long: not a NetAIF controller (truncated?)")
+    (header_len,) = struct.unpack("<Q", data[:8])
+    if header_len > len(data) - 8:
+        raise ArtifactError(f"{where}: header length {header_len} exceeds the file's {len(data)} bytes "
+                            "(corrupted or not a safetensors file)")
+    try:
+        header = json.loads(data[8:8 + header_len])
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ArtifactError(f"{where}: header is not valid JSON ({error}); the file is corrupted") from None
+    meta = header.pop("__metadata__", None)
+    if not isinstance(meta, dict) or "netaif_manifest" not in meta:
+        raise ArtifactError(f"{where}: missing key '__metadata__.netaif_manifest': not a NetAIF controller")
+    try:
+        manifest = json.loads(meta["netaif_manifest"])
+    except json.JSONDecodeError as error:
+        raise ArtifactError(f"{where}: manifest is not valid JSON ({error}); the file is corrupted") from None
+    if manifest.get("format") != FORMAT:
+        raise ArtifactError(f"{where}: format is {manifest.get('format')!r}, expected {FORMAT!r}")
+    if manifest.get("format_version") != FORMAT_VERSION:
+        raise ArtifactError(f"{where}: format_version {manifest.get('format_version')!r} is not supported; "
+                            f"this runtime reads version {FORMAT_VERSION} (export again, or update netaif_jax)")
+    body = data[8 + header_len:]
+    tensors = {}
+    for name, info in header.items():
+        try:
+            dtype = _DTYPES[info["dtype"]]
+            start, end = info["data_offsets"]
+            shape = tuple(info["shape"])
+        except (KeyError, TypeError, ValueError):
+            raise ArtifactError(f"{where}: tensor {name!r} has a malformed header entry {info!r}") from None
+        if not 0 <= start <= end <= len(body) or end - start != np.dtype(dtype).itemsize * math.prod(shape):
+            raise ArtifactError(f"{where}: tensor {name!r} lies outside the file or has the wrong size "
+                                "(truncated or corrupted)")
+        tensors[name] = np.frombuffer(body[start:end], dtype=np.dtype(dtype).newbyteorder("<")).astype(
+            dtype).reshape(shape)
+    expected = meta.get("netaif_sha256")
+    actual = checksum(manifest, tensors)
+    if expected != actual:
+        raise ArtifactError(f"{where}: checksum mismatch (stored {expected}, computed {actual}): "
+                            "the file is corrupted or was modified; refusing to run it")
+    for key in REQUIRED_KEYS:
+        node = manifest
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                raise ArtifactError(f"{where}: manifest is missing key {key!r}")
+            node = node[part]
+    for name in REQUIRED_TENSORS:
+        if name not in tensors:
+            raise ArtifactError(f"{where}: missing tensor {name!r}")
+    return manifest, tensors
+
+
+# ----- Algorithm 1 on edge lists ---------------------------------------------------------------
+class Network:
+    """One NetAIF network on its connections only (E edges), equal to network.apply.
+
+    Edges are ordered input->hidden, hidden->hidden, hidden->output. Edge e carries the
+    signal of source node edge_src[e] in the vector [inputs (I), hidden_prev (H)] to node
+    edge_dst[e] of [hidden (H), outputs (O)]. Candidate redraws come from a NumPy
+    Generator (its own stream; JAX's threefry stream is not reproduced), or are passed in.
+    """
+
+    def __init__(self, manifest: dict, tensors: Dict[str, np.ndarray], seed: int = 0):
+        o = manifest["options"]
+        t = manifest["topology"]
+        self.n_inputs, self.n_hidden, self.n_outputs = int(t["n_inputs"]), int(t["n_hidden"]), int(t["n_outputs"])
+        self.signal_rule, self.distribution = o["signal_rule"], o["weight_distribution"]
+        self.output_mapping, self.essential_test = o["output_mapping"], o["essential_test"]
+        self.uniselector_positions = int(o["uniselector_positions"])
+        f32 = np.float32
+        self.threshold, self.weight_scale = f32(o["threshold"]), f32(o["weight_scale"])
+        self.output_gain, self.hidden_clip = f32(o["output_gain"]), f32(o["hidden_clip"])
+        self.test_interval, self.essential_interval = int(o["test_interval"]), int(o["essential_interval"])
+        self.essential_shrink, self.essential_floor = f32(o["essential_shrink"]), f32(o["essential_floor"])
+        self.src = tensors["edge_src"].astype(np.intp)
+        self.dst = tensors["edge_dst"].astype(np.intp)
+        n_forward = int(np.sum(self.dst < self.n_hidden))  # edges into hidden nodes come first
+        if not np.all(self.dst[:n_forward] < self.n_hidden) or not np.all(self.dst[n_forward:] >= self.n_hidden):
+            raise ArtifactError("edge_dst: edges into hidden nodes must precede edges into outputs")
+        self.n_into_hidden = n_forward
+        self.src_of_output_edges = self.src[n_forward:] - self.n_inputs   # hidden index
+        self.dst_of_output_edges = self.dst[n_forward:] - self.n_hidden   # output index
+        self.dst_of_hidden_edges = self.dst[:n_forward]
+        # Essential test "channel": error input i owns the edges leaving input i and entering output i.
+        n_ch = min(self.n_inputs, self.n_outputs)
+        self.edge_input_channel = np.where(self.src < self.n_inputs, self.src, -1)
+        self.edge_input_channel[n_forward:] = -1
+        self.edge_output_channel = np.full(len(self.src), -1)
+        out_ch = self.dst_of_output_edges
+        self.edge_output_channel[n_forward:] = np.where(out_ch < n_ch, out_ch, -1)
+        self.exported_weights = tensors["weights"].astype(np.float32)
+        self.exported_positions = tensors["positions"].astype(np.int32)
+        self.table = tensors["uniselector_table"].astype(np.float32)
+        self.exported = {k: tensors[f"exported_{k}"] for k in ("hidden", "output", "essential_reference",
+                                                               "refractory")}
+        self.exported_iteration = int(manifest.get("exported_iteration", 0))
+        self.rng = np.random.default_rng(seed)
+        self.reset()
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.src)
+
+    def reset(self, from_export: bool = False, seed: Optional[int] = None) -> None:
+        """Trained weights, zero signals and clocks; from_export: the whole state as exported."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.weights = self.exported_weights.copy()
+        self.positions = self.exported_positions.copy()
+        if from_export:
+            self.hidden = self.exported["hidden"].astype(np.float32).copy()
+            self.output = self.exported["output"].astype(np.float32).copy()
+            self.reference = self.exported["essential_reference"].astype(np.float32).copy()
+            self.refractory = self.exported["refractory"].astype(np.int32).copy()
+            self.iteration = self.exported_iteration
+        else:
+            self.hidden = np.zeros(self.n_hidden, np.float32)
+            self.output = np.zeros(self.n_outputs, np.float32)
+            self.reference = np.zeros(self.n_inputs, np.float32)
+            self.refractory = np.zeros(self.n_edges, np.int32)
+            self.iteration = 0
+        self.resets_total = 0
+        self.resets_last = 0
+
+    def _draw(self, reset: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        n = len(reset)
+        if self.distribution == "uniform":
+            values = (self.rng.random(n, np.float32) * np.float32(2.0) - np.float32(1.0)) * self.weight_scale
+            return values, self.positions[reset]
+        if self.distribution == "gaussian":
+            return self.rng.standard_normal(n, np.float32) * self.weight_scale, self.positions[reset]
+        positions = (self.positions[reset] + 1) % self.uniselector_positions
+        return self.table[positions], positions
+
+    def step(self, error: np.ndarray, candidates: Optional[Tuple[np.ndarray, np.ndarray]] = None) -> np.ndarray:
+        """One iteration of Algorithm 1 on error [I]; returns the motor command [O].
+
+        candidates: optional (values [E], positions [E]) per edge, e.g. JAX's draw for this
+        iteration in edge order; without it, resetting edges draw from this network's Generator.
+        """
+        inputs = np.asarray(error, np.float32)
+        hidden_prev, w = self.hidden, self.weights
+        source = np.concatenate((inputs, hidden_prev))
+        carried = source[self.src] * w
+        if self.signal_rule == "carried":
+            signal = np.abs(carried)
+        elif self.signal_rule == "presynaptic":
+            signal = np.abs(source)[self.src]
+        else:
+            signal = np.abs(np.concatenate((hidden_prev, self.output)))[self.dst]
+        reset = signal > self.threshold
+        if self.test_interval:
+            reset &= self.refractory == 0
+        if self.essential_test != "none":
+            reset |= self._essential(inputs)
+        idx = np.flatnonzero(reset)
+        if idx.size:
+            if candidates is None:
+                values, positions = self._draw(idx)
+            else:
+                values, positions = candidates[0][idx], candidates[1][idx]
+            w = w.copy()
+            w[idx] = values
+            self.positions[idx] = positions
+            carried[idx] = source[self.src[idx]] * w[idx]
+        if self.test_interval:
+            self.refractory = np.where(reset, self.test_interval, np.maximum(self.refractory - 1, 0)).astype(np.int32)
+        k = self.n_into_hidden
+        hidden = np.bincount(self.dst_of_hidden_edges, carried[:k], self.n_hidden).astype(np.float32)
+        if self.hidden_clip > 0:
+            np.clip(hidden, -self.hidden_clip, self.hidden_clip, out=hidden)
+        output = np.bincount(self.dst_of_output_edges, hidden[self.src_of_output_edges] * w[k:],
+                             self.n_outputs).astype(np.float32)
+        command = self.output_gain * output
+        if self.output_mapping == "clip":
+            command = np.clip(command, -1.0, 1.0)
+        elif self.output_mapping == "tanh":
+            command = np.tanh(command)
+        self.weights, self.hidden, self.output = w, hidden, output
+        self.iteration += 1
+        self.resets_last = int(idx.size)
+        self.resets_total += self.resets_last
+        return command
+
+    def _essential(self, inputs: np.ndarray) -> np.ndarray:
+        """Edges Ashby's essential-variable test redraws now (see network._essential_redraw)."""
+        none = np.zeros(self.n_edges, bool)
+        if not (self.iteration > 0 and self.iteration % self.essential_interval == 0):
+            return none
+        magnitude = np.abs(inputs)
+        keep = np.float32(1.0) - self.essential_shrink
+        reference = self.reference
+        self.reference = magnitude.copy()
+        if self.essential_test == "network":
+            norm = np.linalg.norm(inputs)
+            bad_all = (norm > self.essential_floor) & (norm > keep * np.linalg.norm(reference))
+            return none | bool(bad_all)
+        bad = (magnitude > self.essential_floor) & (magnitude > keep * reference)
+        bad_padded = np.append(bad, False)  # index -1: edges no channel owns
+        return bad_padded[self.edge_input_channel] | bad_padded[self.edge_output_channel]
+
+
+# ----- the task control law --------------------------------------------------------------------
+class Kinematics:
+    """Forward kinematics of the arm's hinge chain and the grip-site Jacobian [6, n_joints]."""
+
+    def __init__(self, spec: dict):
+        self.bodies = []
+        for body in spec["bodies"]:  # root to tip; each with at most one hinge joint
+            pos = np.asarray(body["pos"], float)
+            rot = _quat_to_mat(np.asarray(body["quat"], float))
+            joint = body.get("joint")
+            if joint is None:
+                self.bodies.append((pos, rot, None))
+                continue
+            axis = np.asarray(joint["axis"], float)
+            axis = axis / np.linalg.norm(axis)
+            cross = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            self.bodies.append((pos, rot, (axis, cross, cross @ cross, np.asarray(joint["pos"], float),
+                                           float(joint.get("qpos0", 0.0)))))
+        self.site_pos = np.asarray(spec["site_pos"], float)
+        self.n_joints = sum(b[2] is not None for b in self.bodies)
+
+    def site_jacobian(self, qpos: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """(Jacobian [6, n] rows linear m/rad then angular, site position [3]) at joint angles qpos."""
+        p = np.zeros(3)
+        r = np.eye(3)
+        axes, anchors = [], []
+        k = 0
+        for pos, rot, joint in self.bodies:
+            p = p + r @ pos
+            r = r @ rot
+            if joint is not None:
+                axis, cross, cross2, jpos, q0 = joint
+                angle = qpos[k] - q0
+                k += 1
+                anchor = p + r @ jpos
+                axes.append(r @ axis)
+                anchors.append(anchor)
+                r = r @ (np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * cross2)
+                p = anchor - r @ jpos
+        site = p + r @ self.site_pos
+        axes = np.asarray(axes)
+        jac_pos = np.cross(axes, site - np.asarray(anchors)).T
+        return np.vstack([jac_pos, axes.T]), site
+
+
+def _quat_to_mat(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+class TurnLaw:
+    """control_laws.turn_error on the flat observation: [dq_1..dq_6, gripper] (desired - current)."""
+
+    def __init__(self, manifest: dict):
+        law = manifest["control_law"]
+        if law["task"] != "turn":
+            raise ArtifactError(f"control_law.task {law['task']!r}: this runtime implements 'turn' only")
+        self.angle_gain, self.position_gain = float(law["angle_gain"]), float(law["position_gain"])
+        self.damping, self.gripper_gain = float(law["damping"]), float(law["gripper_gain"])
+        self.kinematics = Kinematics(manifest["kinematics"])
+        self.slices, start = {}, 0
+        for name, size in manifest["observation"]["fields"]:
+            self.slices[name] = slice(start, start + size)
+            start += size
+        self.observation_size = start
+        self.damping_eye = self.damping ** 2 * np.eye(6)
+
+    def error(self, observation: np.ndarray, finger_target_m: float) -> np.ndarray:
+        obs = np.asarray(observation, float)
+        if obs.shape != (self.observation_size,):
+            raise ValueError(f"observation must have shape ({self.observation_size},), got {obs.shape}")
+        s = self.slices
+        axis = obs[s["observed_valve_axis"]]
+        angle_error = obs[s["target_angle_rad"]][0] - obs[s["observed_valve_angle_rad"]][0]
+        twist = self.angle_gain * angle_error * axis
+        position_error = obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]
+        alignment = np.cross(obs[s["grip_axis"]], -axis)
+        jacobian, _ = self.kinematics.site_jacobian(obs[s["arm_qpos_rad"]])
+        task_error = np.concatenate([self.position_gain * position_error, alignment + twist])
+        dq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + self.damping_eye, task_error)
+        gripper = self.gripper_gain * (0.0 - finger_target_m)
+        return np.append(dq, gripper).astype(np.float32)
+
+
+# ----- the controller --------------------------------------------------------------------------
+class Controller:
+    """Observation in, motor command out, at a fixed control rate; keeps its hidden state.
+
+    The motor command [7] in [-1, 1] is what the env's action is: joint-target deltas of
+    action.arm_target_delta_rad_per_unit rad per unit, and a gripper opening delta.
+    """
+
+    def __init__(self, manifest: dict, tensors: Dict[str, np.ndarray], seed: int = 0):
+        self.manifest = manifest
+        self.network = Network(manifest, tensors, seed)
+        self.law = TurnLaw(manifest)
+        action = manifest["action"]
+        self.finger_delta_m = float(action["finger_target_delta_m_per_unit"])
+        self.finger_low, self.finger_high = (float(v) for v in action["finger_target_range_m"])
+        self.initial_finger_target_m = float(action["initial_finger_target_m"])
+        self.control_dt_s = float(manifest["control_dt_s"])
+        self.reset()
+
+    @classmethod
+    def load(cls, path: str, seed: int = 0) -> "Controller":
+        """Reads and verifies a controller file (raises ArtifactError naming what is wrong)."""
+        manifest, tensors = read_artifact(path)
+        return cls(manifest, tensors, seed)
+
+    def reset(self, from_export: bool = False, seed: Optional[int] = None,
+              finger_target_m: Optional[float] = None) -> None:
+        """A new episode: trained weights, zero signals (from_export: the exported state)."""
+        self.network.reset(from_export=from_export, seed=seed)
+        self.finger_target_m = self.initial_finger_target_m if finger_target_m is None else finger_target_m
+
+    def error(self, observation: np.ndarray) -> np.ndarray:
+        """The control law's prediction error [7] for this observation."""
+        return self.law.error(observation, self.finger_target_m)
+
+    def step(self, observation: np.ndarray) -> np.ndarray:
+        """One control step: observation [45] -> motor command [7]."""
+        command = self.network.step(self.error(observation))
+        self._track(command)
+        return command
+
+    def step_error(self, error: np.ndarray, candidates=None) -> np.ndarray:
+        """One control step on a given error vector (the network alone); candidates as Network.step."""
+        command = self.network.step(error, candidates)
+        self._track(command)
+        return command
+
+    def _track(self, command: np.ndarray) -> None:
+        # The gripper error needs the commanded opening, which the observation lacks:
+        # integrate our own commands the way the robot does (clip to [-1, 1], then the range).
+        delta = self.finger_delta_m * float(np.clip(command[6], -1.0, 1.0))
+        self.finger_target_m = min(max(self.finger_target_m + delta, self.finger_low), self.finger_high)
+
+    def run(self, sense: Callable[[], np.ndarray], act: Callable[[np.ndarray], None], steps: int,
+            rate_hz: Optional[float] = None) -> dict:
+        """Drives a robot at a fixed rate: sense -> step -> act every 1/rate_hz s (default: control_dt_s).
+
+        Sleeps to each deadline; a step that overruns its period starts the next at once.
+        Returns {'steps', 'overruns', 'step_latency_s' [steps]}.
+        """
+        period = 1.0 / rate_hz if rate_hz else self.control_dt_s
+        latency = np.zeros(steps)
+        overruns = 0
+        deadline = time.perf_counter()
+        for k in range(steps):
+            start = time.perf_counter()
+            act(self.step(sense()))
+            latency[k] = time.perf_counter() - start
+            deadline += period
+            wait = deadline - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+            else:
+                overruns += 1
+                deadline = time.perf_counter()
+        return {"steps": steps, "overruns": overruns, "step_latency_s": latency}
