@@ -1,0 +1,265 @@
+"""Export and deployment: the controller file, the NumPy runtime against JAX, and sim-to-sim.
+
+One small real pipeline shared by every test: 2 grasped square valves trained for 1,000
+iterations on MJX (the 2-env, 50-iteration chunk program test_checkpoint also compiles),
+checkpointed with orbax, exported with `netaif export`, then deployed fresh (trained
+weights, zero signals) both on MJX and on native MuJoCo with the NumPy controller.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs.valve import native
+from envs.valve.env import FINGER_SPEED_M_PER_STEP
+from netaif_jax import checkpoint, cli, control_laws, deploy, export, network, rollout, sim_to_sim
+from netaif_jax.config import RunConfig
+
+TRAIN = RunConfig(envs=2, iterations=1000, chunk=50, seed=0)
+DEPLOY_ITERATIONS = 1500
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    """Train, checkpoint, export. Returns a dict of everything later tests look at."""
+    out = tmp_path_factory.mktemp("deploy")
+    experiment = rollout.Experiment(TRAIN)
+    key = jax.random.PRNGKey(TRAIN.seed)
+    init_fn, advance_fn, _ = experiment.compile(key)
+    params, carry = init_fn(key)
+    for _ in range(TRAIN.iterations // TRAIN.chunk):
+        carry, _ = advance_fn(params, carry)
+    mgr = checkpoint.manager(str(out / "checkpoints"))
+    checkpoint.save(mgr, TRAIN.iterations, params, carry, TRAIN, experiment.topology.counts())
+    artifact = str(out / "controller.netaif")
+    assert cli.main(["export", str(out), "--out", artifact, "--json"]) == 0
+    return {"out": out, "experiment": experiment, "init_fn": init_fn, "advance_fn": advance_fn,
+            "params": params, "carry": carry, "artifact": artifact}
+
+
+@pytest.fixture(scope="module")
+def native_run(pipeline):
+    """sim-to-sim: the exported controller on native MuJoCo, 2 fresh grasped square episodes."""
+    return sim_to_sim.deploy_check(pipeline["artifact"], shape="square", episodes=2,
+                                   iterations=DEPLOY_ITERATIONS, seed=0)
+
+
+def test_export_picks_the_best_env_and_writes_a_small_checked_file(pipeline):
+    manifest, tensors = deploy.read_artifact(pipeline["artifact"])
+    final = np.abs(np.asarray(pipeline["carry"].env_state.info["angle_error_deg"]))
+    assert manifest["source"]["env_index"] == int(np.argmin(final))
+    assert manifest["source"]["final_error_deg"] == pytest.approx(float(final.min()))
+    assert manifest["source"]["config_sha256"] == export.config_sha256(TRAIN)
+    assert manifest["topology"]["connections"] == 14 == tensors["weights"].size
+    # Weights as the paper counts them: 8 bytes a connection (float32 + two int16 indices).
+    assert tensors["weights"].nbytes + tensors["edge_src"].nbytes + tensors["edge_dst"].nbytes == 8 * 14
+    assert os.path.getsize(pipeline["artifact"]) < 16_304
+    # The file is a standard safetensors file.
+    from safetensors.numpy import load_file
+    loaded = load_file(pipeline["artifact"])
+    np.testing.assert_array_equal(loaded["weights"], tensors["weights"])
+    assert os.path.getsize(pipeline["artifact"] + ".stablehlo") > 0
+
+
+def test_numpy_network_matches_jax_step_on_a_recorded_sequence(pipeline, native_run):
+    """Same inputs, same random candidates: outputs agree to float32 rounding, step after step."""
+    experiment = pipeline["experiment"]
+    index = json.loads(json.dumps(deploy.read_artifact(pipeline["artifact"])[0]["source"]))["env_index"]
+    params, state = export.one_network(experiment, pipeline["params"], pipeline["carry"], index)
+    controller = deploy.Controller.load(pipeline["artifact"])
+    # A recorded error sequence: the control law's errors of a native episode, scaled up so
+    # that weights reset often (and an essential-variable check or two falls inside).
+    controller.reset(seed=3)
+    env = native.NativeValve(sim_to_sim.env_config(controller.manifest, shape="square"))
+    observation = env.reset(3)
+    errors = []
+    for _ in range(120):
+        errors.append(controller.error(observation))
+        observation = env.step(controller.step(observation))
+    errors = np.asarray(errors, np.float32) * np.float32(30.0)
+
+    def body(s, e):
+        candidates = network.draw_candidates(params, s, experiment.choices)
+        s, command = network.apply(params, s, e, candidates, experiment.choices)
+        return s, (candidates, command, s.hidden)
+
+    final_state, (candidates, commands, hidden) = jax.jit(
+        lambda s, e: jax.lax.scan(body, s, e))(state, jnp.asarray(errors))
+    src, dst, blocks = export.edges(experiment.topology)
+    controller.reset(from_export=True)
+    assert controller.network.iteration == int(state.iteration)
+    resets = 0
+    for t in range(len(errors)):
+        values = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[:3]))
+        positions = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[3:]))
+        command = controller.step_error(errors[t], (values, positions))
+        resets += controller.network.resets_last
+        np.testing.assert_allclose(command, np.asarray(commands[t]), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(controller.network.hidden, np.asarray(hidden[t]), rtol=1e-5, atol=1e-6)
+    assert resets == int(final_state.resets_total - state.resets_total) and resets > 10
+    np.testing.assert_array_equal(controller.network.weights, export.gather(
+        blocks, final_state.w_ih, final_state.w_hh, final_state.w_ho))
+    # The StableHLO artifact reloads and computes the same step as network.step.
+    exported = jax.export.deserialize(open(pipeline["artifact"] + ".stablehlo", "rb").read())
+    new_leaves, command = exported.call(jax.tree_util.tree_leaves(params), jax.tree_util.tree_leaves(state),
+                                        jnp.asarray(errors[0]))
+    reference_state, reference_command = network.step(params, state, jnp.asarray(errors[0]), experiment.choices)
+    np.testing.assert_array_equal(np.asarray(command), np.asarray(reference_command))
+    for a, b in zip(new_leaves, jax.tree_util.tree_leaves(reference_state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_numpy_control_law_matches_jax_turn_error(pipeline):
+    """deploy.TurnLaw (own forward kinematics) against control_laws.turn_error on MJX states."""
+    experiment = pipeline["experiment"]
+    env = experiment.env
+    controller = deploy.Controller.load(pipeline["artifact"])
+    carry = pipeline["carry"]
+    models, in_axes = experiment.models(carry.model_keys, carry.shape_ids)
+    law = jax.jit(jax.vmap(lambda m, s: control_laws.turn_error(env, m, s, TRAIN.control_law), in_axes=(in_axes, 0)))
+    fresh = pipeline["init_fn"](jax.random.PRNGKey(7))[1]
+    for state, tolerance in ((fresh.env_state, 1e-5), (carry.env_state, 2e-3)):
+        jax_error = np.asarray(law(models, state))
+        for b in range(TRAIN.envs):
+            finger = float(np.asarray(state.pipeline_state.ctrl)[b, env.index["finger_actuators"]].mean())
+            numpy_error = controller.law.error(np.asarray(state.obs)[b], finger)
+            scale = np.abs(jax_error[b]).max()
+            # Fresh states: MJX kinematics are current, errors agree to float32. After steps, MJX's
+            # Jacobian is one physics substep old (mj_step integrates after kinematics) while ours
+            # is taken at the observed joint angles: agreement to a fraction of a percent.
+            np.testing.assert_allclose(numpy_error, jax_error[b], atol=tolerance * max(scale, 1e-3))
+    # Our own Jacobian equals MuJoCo's mj_jacSite at the same joint angles.
+    import mujoco
+    nv = native.NativeValve(sim_to_sim.env_config(controller.manifest, shape="square"))
+    nv.reset(0)
+    q = nv.data.qpos[nv.index["arm_qpos"]] + np.array([0.1, -0.2, 0.3, 0.2, -0.1, 0.4])
+    nv.data.qpos[nv.index["arm_qpos"]] = q
+    mujoco.mj_forward(nv.model, nv.data)
+    jp, jr = np.zeros((3, nv.model.nv)), np.zeros((3, nv.model.nv))
+    mujoco.mj_jacSite(nv.model, nv.data, jp, jr, nv.index["grip_site"])
+    ours, site = controller.law.kinematics.site_jacobian(q)
+    dofs = nv.index["arm_qvel"]
+    np.testing.assert_allclose(ours, np.vstack([jp[:, dofs], jr[:, dofs]]), atol=1e-9)
+    np.testing.assert_allclose(site, nv.data.site_xpos[nv.index["grip_site"]], atol=1e-9)
+
+
+def _rewrite(path, manifest, tensors, out, fix_checksum=True):
+    size = deploy.write_artifact(out, manifest, tensors)
+    assert size > 0
+    return out
+
+
+def test_corrupted_artifacts_are_refused_with_clear_messages(pipeline, tmp_path):
+    good = open(pipeline["artifact"], "rb").read()
+    manifest, tensors = deploy.read_artifact(pipeline["artifact"])
+    (header_len,) = struct.unpack("<Q", good[:8])
+
+    def refused(data: bytes, match: str, name: str):
+        path = tmp_path / name
+        path.write_bytes(data)
+        with pytest.raises(deploy.ArtifactError, match=match):
+            deploy.Controller.load(str(path))
+
+    # A flipped bit in the weights, the last byte of the file, and inside the manifest text.
+    weights_at = 8 + header_len + json.loads(good[8:8 + header_len])["weights"]["data_offsets"][0]
+    for k, position in enumerate((weights_at, len(good) - 1)):
+        flipped = bytearray(good)
+        flipped[position] ^= 0x01
+        refused(bytes(flipped), "checksum mismatch", f"flip{k}.netaif")
+    text_at = good.index(b"essential_floor")
+    flipped = bytearray(good)
+    flipped[text_at] = ord("E")
+    refused(bytes(flipped), "checksum mismatch", "flip_manifest.netaif")
+    refused(good[:-3], "outside the file|truncated", "truncated.netaif")
+    refused(good[:5], "not a NetAIF controller", "tiny.netaif")
+    # Well-formed files (valid checksums) that this runtime must still refuse.
+    future = json.loads(json.dumps(manifest))
+    future["format_version"] = 2
+    deploy.write_artifact(str(tmp_path / "v2.netaif"), future, tensors)
+    with pytest.raises(deploy.ArtifactError, match="format_version 2 is not supported"):
+        deploy.Controller.load(str(tmp_path / "v2.netaif"))
+    missing = json.loads(json.dumps(manifest))
+    del missing["options"]["threshold"]
+    deploy.write_artifact(str(tmp_path / "missing.netaif"), missing, tensors)
+    with pytest.raises(deploy.ArtifactError, match="missing key 'options.threshold'"):
+        deploy.Controller.load(str(tmp_path / "missing.netaif"))
+    deploy.write_artifact(str(tmp_path / "no_weights.netaif"), manifest,
+                          {k: v for k, v in tensors.items() if k != "weights"})
+    with pytest.raises(deploy.ArtifactError, match="missing tensor 'weights'"):
+        deploy.Controller.load(str(tmp_path / "no_weights.netaif"))
+    # And the CLI reports it as an error, not a traceback.
+    assert cli.main(["deploy-check", str(tmp_path / "v2.netaif"), "--episodes", "1", "--iterations", "1"]) == 2
+
+
+def test_deploy_imports_and_runs_where_jax_cannot_be_imported(pipeline):
+    script = f"""
+import sys
+sys.modules['jax'] = None          # `import jax` now raises ImportError
+sys.modules['mujoco'] = None
+sys.modules['envs'] = None
+import numpy as np
+from netaif_jax import deploy
+try:
+    import jax
+    raise SystemExit('jax importable')
+except ImportError:
+    pass
+c = deploy.Controller.load({pipeline['artifact']!r})
+obs = np.zeros(c.law.observation_size); obs[0:6] = [0.1, 0.2, 1.5, 0.0, 1.4, 0.1]; obs[23] = 1.0
+obs[17:20] = [0.0, 0.0, -1.0]; obs[26] = -0.3; obs[27] = -0.785
+out = [c.step(obs) for _ in range(50)]
+c.reset(seed=0)   # same stream as Controller.load(..., seed=0)
+again = [c.step(obs) for _ in range(50)]
+print(np.asarray(out).shape, bool(np.isfinite(out).all()), np.abs(out).max() <= 1.0, c.network.iteration,
+      bool(np.array_equal(out[0], again[0])))
+"""
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["(50,", "7)", "True", "True", "50", "True"]
+
+
+def test_sim_to_sim_native_mujoco_reaches_the_mjx_tolerance(pipeline, native_run):
+    """The exported controller, deployed fresh on grasped square valves: MJX and native MuJoCo."""
+    experiment = pipeline["experiment"]
+    tolerance = TRAIN.tolerance_deg
+    # MJX run of the same controller: weights from the file, zero signals, new episodes.
+    manifest, tensors = deploy.read_artifact(pipeline["artifact"])
+    params, carry = pipeline["init_fn"](jax.random.PRNGKey(11))
+    src, dst, blocks = export.edges(experiment.topology)
+    dense = [np.zeros_like(np.asarray(w[0])) for w in (carry.net_state.w_ih, carry.net_state.w_hh, carry.net_state.w_ho)]
+    offset = 0
+    for (_, rows, cols), matrix in zip(blocks, dense):
+        matrix[rows, cols] = tensors["weights"][offset:offset + len(rows)]
+        offset += len(rows)
+    b = TRAIN.envs
+    tile = lambda m: jnp.asarray(np.broadcast_to(m, (b,) + m.shape))
+    net = carry.net_state.replace(w_ih=tile(dense[0]), w_hh=tile(dense[1]), w_ho=tile(dense[2]))
+    carry = carry.replace(net_state=net)
+    for _ in range(DEPLOY_ITERATIONS // TRAIN.chunk):
+        carry, _ = pipeline["advance_fn"](params, carry)
+    mjx_final = np.abs(np.asarray(carry.env_state.info["angle_error_deg"]))
+    assert (mjx_final <= tolerance).all(), mjx_final
+    # Native MuJoCo, NumPy controller.
+    assert native_run["converged_fraction"] == 1.0, native_run["per_episode_final_error_deg"]
+    assert max(native_run["per_episode_final_error_deg"]) <= tolerance
+    assert native_run["failed_fraction"] == 0.0
+    lat = native_run["controller_latency_us"]
+    assert lat["steps"] == 2 * DEPLOY_ITERATIONS and 0 < lat["p25"] <= lat["median"] <= lat["p75"]
+    assert native_run["physics_step_us"]["steps"] == 2 * DEPLOY_ITERATIONS * 2
+    print(f"\nMJX final |error| {mjx_final} deg; native {native_run['per_episode_final_error_deg']} deg; "
+          f"controller {lat['median']:.0f} us median; mj_step {native_run['physics_step_us']['median']:.1f} us")
+
+
+def test_native_runner_mirrors_the_env_constants():
+    assert native.FINGER_SPEED_M_PER_STEP == FINGER_SPEED_M_PER_STEP
