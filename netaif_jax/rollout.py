@@ -53,6 +53,19 @@ class ChunkOutputs(NamedTuple):
     resets: jax.Array             # [n, B] weights redrawn at each iteration
 
 
+def static_key(run: RunConfig) -> str:
+    """What configurations must share to share compiled programs (and one sweep batch):
+    everything but the numbers a Template holds (topology masks, thresholds, gains, control-law
+    gains), the seed and the device count (sharding belongs to the batch program). The padded
+    hidden size is part of it."""
+    import json
+    net = run.network
+    static = run.replace(seed=0, devices=0, control_law=type(run.control_law)()).to_dict()
+    static["network"] = {"choices": list(network.Choices.of(net)),
+                         "padded_hidden": max(net.padded_hidden, sum(net.hidden_widths))}
+    return json.dumps(static, sort_keys=True)
+
+
 class Experiment:
     """The static half of a run: env, topology and compiled-program choices for a RunConfig."""
 
@@ -76,17 +89,8 @@ class Experiment:
                                                      template_params).replace(uniselector_table=0)
 
     def static_key(self, run: Optional[RunConfig] = None) -> str:
-        """What must match for configurations to share this experiment's compiled programs:
-        everything but the numbers in Template (topology masks, thresholds, gains) and the seed."""
-        run = run or self.run
-        net = run.network
-        padded = max(net.padded_hidden, sum(net.hidden_widths))
-        if run is self.run:
-            padded = self.topology.n_hidden_padded
-        static = run.replace(seed=0, control_law=type(run.control_law)()).to_dict()
-        static["network"] = {"choices": list(network.Choices.of(net)), "padded_hidden": padded}
-        import json
-        return json.dumps(static, sort_keys=True)
+        """static_key() of `run` (default: this experiment's run)."""
+        return static_key(run or self.run)
 
     def template(self, run: Optional[RunConfig] = None) -> Template:
         """The Template of `run` (default: this experiment's); it must share static_key()."""

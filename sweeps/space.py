@@ -8,8 +8,9 @@ A space file maps RunConfig fields (dotted keys, e.g. `network.threshold`) to on
     {loguniform: [low, high]}        float drawn log-uniformly (low > 0)
     {int: [low, high]}               integer drawn uniformly, both ends included
 
-plus optional top-level `base:` (fixed overrides for every trial) and `seeds:` (int, seeds
-per configuration). A bare list is shorthand for `grid`. Errors name the file, the key and
+plus optional top-level `base:` (fixed overrides for every trial), `seeds:` (int, seeds
+per configuration) and `objective:` (sweeps.runner.Objective fields: metric,
+iterations_weight, bytes_weight). A bare list is shorthand for `grid`. Errors name the file, the key and
 the problem, and every trial's RunConfig is built (and so validated) before any compile.
 """
 
@@ -48,6 +49,7 @@ class Space:
     parameters: Tuple[Parameter, ...]
     base: Mapping[str, Any]
     seeds: int
+    objective: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     @property
     def grid(self) -> Tuple[Parameter, ...]:
@@ -105,9 +107,14 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
         if key not in known:
             _fail(path, f"base.{key}", "unknown parameter; known: " + ", ".join(sorted(known)))
         _check_type(path, f"base.{key}", value, known[key])
+    objective = dict(data.get("objective") or {})
+    objective_fields = ("metric", "iterations_weight", "bytes_weight")
+    for key in objective:
+        if key not in objective_fields:
+            _fail(path, f"objective.{key}", "unknown objective field; known: " + ", ".join(objective_fields))
     parameters = []
     for key, spec in data.items():
-        if key in ("base", "seeds"):
+        if key in ("base", "seeds", "objective"):
             continue
         if key not in known:
             _fail(path, key, "unknown parameter; known: " + ", ".join(sorted(known)))
@@ -138,7 +145,12 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
             for value in values:
                 _check_type(path, key, value, known[key])
         parameters.append(Parameter(key, kind, tuple(values)))
-    space = Space(path, tuple(parameters), base, seeds)
+    space = Space(path, tuple(parameters), base, seeds, objective)
+    try:
+        from sweeps.runner import Objective
+        Objective(**objective)
+    except ConfigError as error:
+        _fail(path, "objective", str(error))
     return space
 
 
