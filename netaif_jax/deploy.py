@@ -177,12 +177,16 @@ class Network:
         out_ch = self.dst_of_output_edges
         self.edge_output_channel[n_forward:] = np.where(out_ch < n_ch, out_ch, -1)
         self.exported_weights = tensors["weights"].astype(np.float32)
-        self.exported_positions = tensors["positions"].astype(np.int32)
+        zeros_if_empty = lambda a: a if a.size else np.zeros(len(self.src), a.dtype)  # unused: stored empty
+        self.exported_positions = zeros_if_empty(tensors["positions"].astype(np.int32))
         self.table = tensors["uniselector_table"].astype(np.float32)
-        self.exported = {k: tensors[f"exported_{k}"] for k in ("hidden", "output", "essential_reference",
-                                                               "refractory")}
+        self.exported = {k: tensors[f"exported_{k}"] for k in ("hidden", "output", "essential_reference")}
+        self.exported["refractory"] = zeros_if_empty(tensors["exported_refractory"].astype(np.int32))
         self.exported_iteration = int(manifest.get("exported_iteration", 0))
         self.rng = np.random.default_rng(seed)
+        self._source = np.zeros(self.n_inputs + self.n_hidden, np.float32)  # step's scratch buffers
+        self._reset = np.zeros(len(self.src), bool)
+        self._signal = np.zeros(len(self.src), np.float32)
         self.reset()
 
     @property
@@ -228,15 +232,18 @@ class Network:
         """
         inputs = np.asarray(error, np.float32)
         hidden_prev, w = self.hidden, self.weights
-        source = np.concatenate((inputs, hidden_prev))
-        carried = source[self.src] * w
+        source = self._source
+        source[:self.n_inputs] = inputs
+        source[self.n_inputs:] = hidden_prev
+        carried = source.take(self.src)
+        carried *= w
         if self.signal_rule == "carried":
-            signal = np.abs(carried)
+            signal = np.abs(carried, out=self._signal)
         elif self.signal_rule == "presynaptic":
             signal = np.abs(source)[self.src]
         else:
             signal = np.abs(np.concatenate((hidden_prev, self.output)))[self.dst]
-        reset = signal > self.threshold
+        reset = np.greater(signal, self.threshold, out=self._reset)
         if self.test_interval:
             reset &= self.refractory == 0
         if self.essential_test != "none":
@@ -290,47 +297,64 @@ class Network:
 
 # ----- the task control law --------------------------------------------------------------------
 class Kinematics:
-    """Forward kinematics of the arm's hinge chain and the grip-site Jacobian [6, n_joints]."""
+    """Forward kinematics of the arm's hinge chain and the grip-site Jacobian [6, n_joints].
+
+    MuJoCo's convention (body frame = parent * (pos, quat), then the hinge turns about its
+    axis through its anchor). Each joint's transform is P + sin(q) Q + (1 - cos(q)) R with
+    4x4 constants (fixed bodies folded in), so a step costs ~25 small NumPy operations.
+    """
 
     def __init__(self, spec: dict):
-        self.bodies = []
+        fixed = np.eye(4)
+        p_list, q_list, r_list, axes, anchors, q0 = [], [], [], [], [], []
         for body in spec["bodies"]:  # root to tip; each with at most one hinge joint
-            pos = np.asarray(body["pos"], float)
-            rot = _quat_to_mat(np.asarray(body["quat"], float))
+            frame = np.eye(4)
+            frame[:3, :3] = _quat_to_mat(np.asarray(body["quat"], float))
+            frame[:3, 3] = body["pos"]
+            fixed = fixed @ frame
             joint = body.get("joint")
             if joint is None:
-                self.bodies.append((pos, rot, None))
                 continue
             axis = np.asarray(joint["axis"], float)
             axis = axis / np.linalg.norm(axis)
-            cross = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-            self.bodies.append((pos, rot, (axis, cross, cross @ cross, np.asarray(joint["pos"], float),
-                                           float(joint.get("qpos0", 0.0)))))
-        self.site_pos = np.asarray(spec["site_pos"], float)
-        self.n_joints = sum(b[2] is not None for b in self.bodies)
+            jpos = np.asarray(joint["pos"], float)
+            to_anchor, from_anchor, k4 = np.eye(4), np.eye(4), np.zeros((4, 4))
+            to_anchor[:3, 3], from_anchor[:3, 3] = jpos, -jpos
+            k4[:3, :3] = [[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]
+            m = fixed @ to_anchor
+            p_list.append(m @ from_anchor)
+            q_list.append(m @ k4 @ from_anchor)
+            r_list.append(m @ k4 @ k4 @ from_anchor)
+            axes.append(axis)
+            anchors.append(np.append(jpos, 1.0))
+            q0.append(float(joint.get("qpos0", 0.0)))
+            fixed = np.eye(4)
+        self.n_joints = len(axes)
+        self.p, self.q, self.r = np.array(p_list), np.array(q_list), np.array(r_list)   # [n, 4, 4]
+        self.axes = np.array(axes)[:, :, None]                                         # [n, 3, 1]
+        self.anchors = np.array(anchors)[:, :, None]                                   # [n, 4, 1]
+        self.qpos0 = np.array(q0)
+        self.site = fixed @ np.append(np.asarray(spec["site_pos"], float), 1.0)       # in the last joint's frame
+        self._frames = np.empty((self.n_joints, 4, 4))
 
     def site_jacobian(self, qpos: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """(Jacobian [6, n] rows linear m/rad then angular, site position [3]) at joint angles qpos."""
-        p = np.zeros(3)
-        r = np.eye(3)
-        axes, anchors = [], []
-        k = 0
-        for pos, rot, joint in self.bodies:
-            p = p + r @ pos
-            r = r @ rot
-            if joint is not None:
-                axis, cross, cross2, jpos, q0 = joint
-                angle = qpos[k] - q0
-                k += 1
-                anchor = p + r @ jpos
-                axes.append(r @ axis)
-                anchors.append(anchor)
-                r = r @ (np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * cross2)
-                p = anchor - r @ jpos
-        site = p + r @ self.site_pos
-        axes = np.asarray(axes)
-        jac_pos = np.cross(axes, site - np.asarray(anchors)).T
-        return np.vstack([jac_pos, axes.T]), site
+        angle = np.asarray(qpos, float) - self.qpos0
+        local = self.p + np.sin(angle)[:, None, None] * self.q + (1.0 - np.cos(angle))[:, None, None] * self.r
+        frames = self._frames
+        frames[0] = local[0]
+        for k in range(1, self.n_joints):
+            np.matmul(frames[k - 1], local[k], out=frames[k])
+        axes = (frames[:, :3, :3] @ self.axes)[:, :, 0]          # [n, 3] world joint axes
+        site = frames[-1, :3] @ self.site
+        lever = site - (frames[:, :3] @ self.anchors)[:, :, 0]
+        jacobian = np.empty((6, self.n_joints))
+        jacobian[:3] = (axes[:, _YZX] * lever[:, _ZXY] - axes[:, _ZXY] * lever[:, _YZX]).T  # axis x lever
+        jacobian[3:] = axes.T
+        return jacobian, site
+
+
+_YZX, _ZXY = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
@@ -366,7 +390,8 @@ class TurnLaw:
         angle_error = obs[s["target_angle_rad"]][0] - obs[s["observed_valve_angle_rad"]][0]
         twist = self.angle_gain * angle_error * axis
         position_error = obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]
-        alignment = np.cross(obs[s["grip_axis"]], -axis)
+        tool = obs[s["grip_axis"]]
+        alignment = tool[_ZXY] * axis[_YZX] - tool[_YZX] * axis[_ZXY]   # tool x (-axis)
         jacobian, _ = self.kinematics.site_jacobian(obs[s["arm_qpos_rad"]])
         task_error = np.concatenate([self.position_gain * position_error, alignment + twist])
         dq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + self.damping_eye, task_error)

@@ -111,10 +111,7 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
         "exported_refractory": (gather(blocks, state.refractory_ih, state.refractory_hh, state.refractory_ho)
                                 if run.network.test_interval else np.zeros(0)).astype(np.int32),
     }
-    if not uses_positions:
-        tensors["positions"] = np.zeros(len(src), np.int32)  # unused, kept for a fixed layout
-    if not run.network.test_interval:
-        tensors["exported_refractory"] = np.zeros(len(src), np.int32)
+    # Unused positions / test clocks are stored empty (the runtime reads them as zeros).
     net = run.network
     env_cfg = run.env
     manifest = {
