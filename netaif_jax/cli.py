@@ -132,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     cli_deploy.add_commands(sub)
     from baselines import cli as baseline_cli
     baseline_cli.add_commands(sub)
+    from sweeps import cli as sweep_cli
+    sweep_cli.add_commands(sub)
     return parser
 
 

@@ -25,6 +25,8 @@ def main() -> int:
     parser.add_argument("--iterations", type=int, default=2000)
     parser.add_argument("--shape", default="mixed")
     parser.add_argument("--variants", required=True, help="JSON file: {name: {dotted.key: value}}")
+    parser.add_argument("--sweep-best", dest="sweep_best", default=None,
+                        help="a `netaif sweep` output folder: its best configuration is added as a variant")
     parser.add_argument("--out", default="runs/explore")
     args = parser.parse_args()
     runtime.configure()
@@ -34,6 +36,13 @@ def main() -> int:
 
     with open(args.variants) as f:
         variants = json.load(f)
+    if args.sweep_best:
+        from sweeps.strategies import decode
+        with open(os.path.join(args.sweep_best, "sweep.json")) as f:
+            best = json.load(f)["summary"]["best"]["overrides"]
+        # The batch, budget and shape are this script's; the configuration is the sweep's.
+        variants["sweep_best"] = {k: decode(v) for k, v in best.items()
+                                  if k not in ("envs", "iterations", "chunk", "env.shape", "seed")}
     os.makedirs(args.out, exist_ok=True)
     rows = {}
     for name, overrides in variants.items():

@@ -528,9 +528,13 @@ def rank_configs(table, objective: Objective):
     return frame.reset_index(drop=True)
 
 
-def format_ranking(ranking, top: int = 8) -> str:
-    lines = [f"{'rank':>4} {'config':<10}{'objective':>11}{'median err':>12}{'converged':>11}{'bytes':>7}  overrides"]
+def format_ranking(ranking, top: int = 8, swept: Optional[Sequence[str]] = None) -> str:
+    """The end-of-sweep table: the best configurations, showing the swept keys only."""
+    lines = [f"{'rank':>4} {'config':<10}{'objective':>11}{'median err':>12}{'converged':>11}{'bytes':>7}  swept values"]
     for i, r in ranking.head(top).iterrows():
+        overrides = json.loads(r["overrides_json"])
+        shown = {k: v for k, v in overrides.items() if swept is None or k in swept}
         lines.append(f"{i + 1:>4} {r['config_id'][:8]:<10}{r['objective']:>11.4f}{r['final_error_median_deg']:>11.3f}°"
-                     f"{100 * r['converged_fraction']:>10.1f}%{r['bytes']:>7}  {r['overrides_json']}")
+                     f"{100 * r['converged_fraction']:>10.1f}%{r['bytes']:>7}  "
+                     + ", ".join(f"{k}={v}" for k, v in shown.items()))
     return "\n".join(lines)
