@@ -160,7 +160,8 @@ class _Programs:
             if self.sharding is not None:
                 shapes = jax.tree_util.tree_map(
                     lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes)
-            fn = jax.jit(lambda p, c: self.batch.advance(p, c, self.chunk)[0])
+            # Outputs keep the env-axis sharding, so each chunk's carry feeds the next as is.
+            fn = jax.jit(lambda p, c: self.batch.advance(p, c, self.chunk)[0], out_shardings=self.sharding)
             self._advance = self._counter.compile(fn, *shapes)
         return self._advance(params, carry)
 

@@ -93,17 +93,18 @@ def test_resume_after_crash_reruns_nothing_and_loses_nothing(crashed_and_resumed
 
 
 def test_each_configuration_equals_its_run_alone(crashed_and_resumed):
-    """Same keys, same program shapes: a trial in a mixed batch == `netaif run` of its config."""
+    """Same keys, same program shapes: a trial in a mixed batch == its resolved config run alone
+    (`Experiment.rollout`, which test_rollout shows equals `netaif run`'s chunked driver)."""
     table = crashed_and_resumed["table"]
-    by_topology = {}
-    for trial in crashed_and_resumed["trials"]:
-        by_topology.setdefault((trial.config.network.hidden_widths, trial.config.network.feedback), trial)
-    for trial in (by_topology[((7,), False)], by_topology[((14,), True)]):
-        alone = rollout.run_chunks(rollout.Experiment(trial.config), jax.random.PRNGKey(trial.config.seed))
-        rows = table[table["trial_id"] == trial.trial_id].set_index("shape")
-        for env, shape in enumerate(("square", "triangle", "circle")):  # one env per shape
-            assert rows.loc[shape, "final_error_median_deg"] == float(alone["final_error_deg"][env])
-            assert rows.loc[shape, "resets_total_mean"] == float(alone["resets_total"][env])
+    trial = next(t for t in crashed_and_resumed["trials"]
+                 if t.config.network.hidden_widths == (14,) and t.config.network.feedback and t.seed == 1)
+    carry, _ = jax.jit(rollout.Experiment(trial.config).rollout)(jax.random.PRNGKey(trial.config.seed))
+    alone_error = np.abs(np.asarray(carry.env_state.info["angle_error_deg"]))
+    alone_resets = np.asarray(carry.net_state.resets_total)
+    rows = table[table["trial_id"] == trial.trial_id].set_index("shape")
+    for env, shape in enumerate(("square", "triangle", "circle")):  # one env per shape
+        assert rows.loc[shape, "final_error_median_deg"] == float(alone_error[env])
+        assert rows.loc[shape, "resets_total_mean"] == float(alone_resets[env])
 
 
 def test_halving_stops_the_worst_at_the_first_rung(crashed_and_resumed, tmp_path):

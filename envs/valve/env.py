@@ -212,12 +212,32 @@ class ValveEnv(Env):
                              done=done, metrics=metrics, info=info)
 
     def grip_jacobian(self, model, data) -> jax.Array:
-        """Jacobian [6, 6] of the grip site (rows: linear m, angular rad; columns: arm joints)."""
+        """Jacobian [6, 6] of the grip site (rows: linear m, angular rad; columns: arm joints).
+
+        mjx.jac's formula on the arm's dofs. Every arm joint is an ancestor of the gripper
+        (checked once, below), so mjx.jac's dof mask, a scan over the body tree each call,
+        is all ones there and is skipped: the same numbers, without the scan.
+        """
+        if not hasattr(self, "_grip_jacobian_root"):
+            self._grip_jacobian_root = self._check_arm_chain()
+        cdof = data.cdof[self.index["arm_qvel"]]                                   # [6, 6]
+        offset = data.site_xpos[self.index["grip_site"]] - data.subtree_com[self._grip_jacobian_root]
+        jac_pos = jax.vmap(lambda a: a[3:] + jnp.cross(a[:3], offset))(cdof)       # [6, 3]
+        return jnp.concatenate([jac_pos.T, cdof[:, :3].T], axis=0)
+
+    def _check_arm_chain(self) -> int:
+        """The gripper's root body, after checking each arm dof's body is its ancestor."""
         import mujoco
-        gripper_body = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, "gripper")
-        jac_pos, jac_rot = mjx.jac(model, data, data.site_xpos[self.index["grip_site"]], gripper_body)
-        dofs = self.index["arm_qvel"]
-        return jnp.concatenate([jac_pos[dofs].T, jac_rot[dofs].T], axis=0)
+        m = self.mj_model
+        gripper = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper")
+        ancestors, body = set(), gripper
+        while body > 0:
+            ancestors.add(body)
+            body = int(m.body_parentid[body])
+        for dof in self.index["arm_qvel"]:
+            if int(m.dof_bodyid[dof]) not in ancestors:
+                raise ValueError(f"arm dof {dof} does not move the gripper: grip_jacobian needs mjx.jac's mask")
+        return int(m.body_rootid[gripper])
 
     # ----- pieces -------------------------------------------------------------------------
     def _valve_base_body(self) -> int:
