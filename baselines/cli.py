@@ -58,10 +58,10 @@ def cmd_baseline(args) -> int:
         make_policy, params, hyper, wall_train = rl.train(args.method, env, args.seed, overrides, progress)
         training_iterations = int(hyper["num_timesteps"])
         model_bytes = rl.param_bytes(params)
-        import orbax.checkpoint as ocp
-        checkpointer = ocp.StandardCheckpointer()
-        checkpointer.save(os.path.abspath(os.path.join(args.out, "policy_checkpoint")), params, force=True)
-        checkpointer.wait_until_finished()
+        from netaif_jax import checkpoint
+        checkpoint.save_policy(os.path.join(args.out, "policy_checkpoint"), training_iterations, params,
+                               {"method": args.method, "hyperparameters": json.loads(json.dumps(hyper, default=str)),
+                                "env": env_config.to_dict(), "seed": args.seed})
         policy = rl.policy_for_evaluation(make_policy, params)
         init_state = lambda key: key
 

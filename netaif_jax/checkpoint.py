@@ -102,6 +102,41 @@ def restore(directory: str, experiment, step: Optional[int] = None,
     return state["params"], state["carry"], int(record["iterations_done"]), record
 
 
+POLICY_FORMAT = "netaif-policy-checkpoint/1"
+
+
+def save_policy(directory: str, step: int, params, record: dict) -> None:
+    """A trained policy's params (any pytree of arrays, e.g. brax PPO/SAC params) and a JSON
+    record (method, hyperparameters, env config) as step `step` (training env steps), with
+    the same CheckpointManager layout as runs."""
+    ocp = _ocp()
+    paths, leaves = _flat(params)
+    mgr = manager(directory)
+    mgr.save(int(step), args=ocp.args.Composite(
+        state=ocp.args.StandardSave(_nonempty(leaves)),
+        record=ocp.args.JsonSave({"format": POLICY_FORMAT, "step": int(step), "leaves": paths, **record})))
+    mgr.wait_until_finished()
+
+
+def restore_policy(directory: str, template, step: Optional[int] = None):
+    """(params shaped like `template`, record) of a policy checkpoint; refuses another layout."""
+    ocp = _ocp()
+    mgr = manager(directory)
+    step = mgr.latest_step() if step is None else step
+    if step is None:
+        raise ConfigError(f"no policy checkpoint in {directory!r}")
+    record = mgr.restore(step, args=ocp.args.Composite(record=ocp.args.JsonRestore()))["record"]
+    paths, abstract = _flat(jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), template))
+    if record.get("format") != POLICY_FORMAT or record.get("leaves") != paths:
+        raise ConfigError(f"policy checkpoint {directory!r} step {step} does not match the policy's "
+                          "parameter layout (another method or network size)")
+    stored = mgr.restore(step, args=ocp.args.Composite(
+        state=ocp.args.StandardRestore(_nonempty(abstract))))["state"]
+    leaves = [stored[name] if name in stored else jnp.zeros(a.shape, a.dtype)
+              for name, a in zip(_names(len(abstract)), abstract)]
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), leaves), record
+
+
 def _flat(tree):
     """(key paths as strings, leaves) of a pytree, in flattening order."""
     with_paths = jax.tree_util.tree_flatten_with_path(tree)[0]

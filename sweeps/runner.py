@@ -161,6 +161,9 @@ class _Programs:
                 shapes = jax.tree_util.tree_map(
                     lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes)
             # Outputs keep the env-axis sharding, so each chunk's carry feeds the next as is.
+            # XLA's SPMD partitioning of this program rounds differently from one device
+            # (see test_sweep_on_4_forced_host_devices...): per-device shard_map is the fix
+            # to finish.
             fn = jax.jit(lambda p, c: self.batch.advance(p, c, self.chunk)[0], out_shardings=self.sharding)
             self._advance = self._counter.compile(fn, *shapes)
         return self._advance(params, carry)

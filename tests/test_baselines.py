@@ -9,6 +9,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import envs
 from baselines import compat, evaluate, pd
@@ -53,6 +54,20 @@ def test_ppo_trains_and_evaluates_through_the_shared_harness():
                                n_envs=3, iterations=20, key=jax.random.PRNGKey(1), tolerance_deg=0.5, env=env)
     assert result["final_error_deg"].shape == (3,) and np.isfinite(result["final_error_deg"]).all()
     assert sorted(result["shape_id"].tolist()) == [0, 1, 2]
+
+
+def test_policy_checkpoint_round_trip_is_bit_exact(tmp_path):
+    """Baseline policies use the runs' CheckpointManager layout; restore refuses another layout."""
+    from netaif_jax import checkpoint
+    params = {"policy": {"w": np.arange(12, dtype=np.float32).reshape(3, 4), "b": np.zeros(4, np.float32)},
+              "normalizer": (np.ones(7, np.float32), np.array(3, np.int32))}
+    checkpoint.save_policy(str(tmp_path / "policy"), 2000, params, {"method": "ppo"})
+    restored, record = checkpoint.restore_policy(str(tmp_path / "policy"), params)
+    assert record["method"] == "ppo" and record["step"] == 2000
+    for a, b in zip(jax.tree_util.tree_leaves(params), jax.tree_util.tree_leaves(restored)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(Exception, match="parameter layout"):
+        checkpoint.restore_policy(str(tmp_path / "policy"), {"other": np.zeros(3, np.float32)})
 
 
 def test_pd_on_the_full_task_reaches_grasps_and_turns_every_shape():
