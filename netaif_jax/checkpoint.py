@@ -94,11 +94,7 @@ def restore(directory: str, experiment, step: Optional[int] = None,
     if paths != record.get("leaves"):
         raise ConfigError(f"checkpoint {directory!r} step {step} holds a different state layout "
                           "(written by another version of the env or network)")
-    stored = mgr.restore(step, args=ocp.args.Composite(
-        state=ocp.args.StandardRestore(_nonempty(abstract))))["state"]
-    leaves = [stored[name] if name in stored else jnp.zeros(a.shape, a.dtype)
-              for name, a in zip(_names(len(abstract)), abstract)]
-    state = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), leaves)
+    state = _restore_arrays(mgr, step, template, abstract)
     return state["params"], state["carry"], int(record["iterations_done"]), record
 
 
@@ -130,11 +126,18 @@ def restore_policy(directory: str, template, step: Optional[int] = None):
     if record.get("format") != POLICY_FORMAT or record.get("leaves") != paths:
         raise ConfigError(f"policy checkpoint {directory!r} step {step} does not match the policy's "
                           "parameter layout (another method or network size)")
+    return _restore_arrays(mgr, step, template, abstract), record
+
+
+def _restore_arrays(mgr, step: int, template, abstract):
+    """The arrays of step `step`, shaped as `template` (abstract: its flat leaves); zero-size
+    leaves, which orbax does not store, are rebuilt."""
+    ocp = _ocp()
     stored = mgr.restore(step, args=ocp.args.Composite(
         state=ocp.args.StandardRestore(_nonempty(abstract))))["state"]
     leaves = [stored[name] if name in stored else jnp.zeros(a.shape, a.dtype)
               for name, a in zip(_names(len(abstract)), abstract)]
-    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), leaves), record
+    return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), leaves)
 
 
 def _flat(tree):

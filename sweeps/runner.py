@@ -219,15 +219,14 @@ class Evaluator:
         params, carry = programs.init(keys, stacked)
         return programs, params, carry
 
-    @staticmethod
-    def gather(programs: _Programs, params, carry, trial_indices: Sequence[int], evaluator: "Evaluator"):
+    def gather(self, programs: _Programs, params, carry, trial_indices: Sequence[int]):
         """The batch of the given trials (positions in the current batch), padded and re-programmed."""
         import jax
         n = programs.envs_per_trial
-        size = evaluator.padded_size(len(trial_indices), n)
+        size = self.padded_size(len(trial_indices), n)
         chosen = list(trial_indices) + [trial_indices[-1]] * (size - len(trial_indices))
         rows = np.concatenate([np.arange(t * n, (t + 1) * n) for t in chosen])
-        new = evaluator.programs_for(programs.trial.run, size)
+        new = self.programs_for(programs.trial.run, size)
         take = lambda x: x[rows]  # noqa: E731
         params, carry = jax.tree_util.tree_map(take, (params, carry))
         return new, new._shard(params), new._shard(carry)
@@ -398,12 +397,12 @@ class Sweep:
             if rung == len(budgets) - 1:
                 rows += [r for i in active for r in rung_rows[i]]
                 break
-            values = self._config_values({i: rung_rows[i] for i in active}, batch)
+            values = self._config_values([r for i in active for r in rung_rows[i]])
             keep_configs = set(strategies.survivors(values, self.settings.eta))
             stopped = [i for i in active if batch[i].config_id not in keep_configs]
             rows += [r for i in stopped for r in rung_rows[i]]
             kept = [(i, p) for i, p in zip(active, positions) if batch[i].config_id in keep_configs]
-            programs, params, carry = Evaluator.gather(programs, params, carry, [p for _, p in kept], self.evaluator)
+            programs, params, carry = self.evaluator.gather(programs, params, carry, [p for _, p in kept])
             active = [i for i, _ in kept]
             positions = list(range(len(active)))
         wall = time.perf_counter() - start
@@ -412,9 +411,10 @@ class Sweep:
                        compile_group=_group_name(batch[0].config))
         return rows
 
-    def _config_values(self, rows_by_trial: Dict[int, List[dict]], batch: Sequence[Trial]) -> Dict[str, float]:
+    def _config_values(self, rows: List[dict]) -> Dict[str, float]:
+        """Objective per configuration id over the given rows."""
         import pandas as pd
-        frame = pd.DataFrame([r for rs in rows_by_trial.values() for r in rs])
+        frame = pd.DataFrame(rows)
         return {cid: self.objective.value(g) for cid, g in frame.groupby("config_id")}
 
     def _store(self, rows: List[dict], n_trials: int, bar) -> None:
