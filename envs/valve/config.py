@@ -19,6 +19,7 @@ CASES: Tuple[str, ...] = ("default", "A", "B", "C")
 DIRECTIONS: Tuple[str, ...] = ("clockwise", "counterclockwise")
 CONES: Tuple[str, ...] = ("elliptic", "pyramidal")
 REWARDS: Tuple[str, ...] = ("dense", "sparse")
+FILTERS: Tuple[str, ...] = ("none", "kalman", "kalman+lowpass")  # paper Table 6 cases A, B, C
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,6 +108,31 @@ class DisturbanceConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class FilterConfig:
+    """Filtering of the observed valve pose (paper Table 6; envs/valve/filters.py).
+
+    kind: "none" (case A), "kalman" (case B: constant-velocity Kalman filter per channel) or
+    "kalman+lowpass" (case C: its output through a first-order low-pass filter). The noise
+    figures are what the Kalman filter *assumes*, not the sensor noise the env adds
+    (disturbance.*_noise_*): a filter is tuned once and then meets whatever noise comes.
+    """
+
+    kind: str = "none"
+    position_measurement_sd_m: float = 0.01        # assumed sd of the observed handle position
+    position_accel_sd_m_s2: float = 0.1            # white-acceleration density of the valve's motion
+    orientation_measurement_sd_deg: float = 5.0    # assumed sd of the observed angle and axis
+    orientation_accel_sd_deg_s2: float = 20.0
+    cutoff_hz: float = 1.0                         # low-pass cutoff (discretized with scene.ctrl_dt_s)
+
+    def __post_init__(self):
+        check_choice("filter.kind", self.kind, FILTERS)
+        for name in ("position_measurement_sd_m", "position_accel_sd_m_s2", "orientation_measurement_sd_deg",
+                     "orientation_accel_sd_deg_s2"):
+            check_range(f"filter.{name}", getattr(self, name), 0.0, low_inclusive=False)
+        check_range("filter.cutoff_hz", self.cutoff_hz, 0.0, low_inclusive=False)
+
+
+@dataclasses.dataclass(frozen=True)
 class ValveConfig:
     """The valve-turning environment: task, goal, shapes, randomization case and disturbances."""
 
@@ -127,6 +153,7 @@ class ValveConfig:
     scene: SceneConfig = dataclasses.field(default_factory=SceneConfig)
     physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
     disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
+    filter: FilterConfig = dataclasses.field(default_factory=FilterConfig)
 
     def __post_init__(self):
         check_choice("task", self.task, TASKS)
@@ -141,9 +168,12 @@ class ValveConfig:
         check_range("success_tolerance_deg", self.success_tolerance_deg, 0.0, 45.0, low_inclusive=False)
         check_range("max_joint_speed_rad_s", self.max_joint_speed_rad_s, 0.0, low_inclusive=False)
         for name, cls in (("scene", SceneConfig), ("physics", PhysicsConfig),
-                          ("disturbance", DisturbanceConfig)):
+                          ("disturbance", DisturbanceConfig), ("filter", FilterConfig)):
             if not isinstance(getattr(self, name), cls):
                 fail(name, getattr(self, name), f"must be a {cls.__name__}")
+        nyquist_hz = 0.5 / self.scene.ctrl_dt_s  # the filter runs once per control step
+        check_range("filter.cutoff_hz", self.filter.cutoff_hz, 0.0, nyquist_hz, low_inclusive=False,
+                    high_inclusive=False)
 
     @property
     def target_angle_rad(self) -> float:

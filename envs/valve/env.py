@@ -6,6 +6,10 @@ NetAIF, the baselines and the experiments need is in `state.info` under explicit
 the observation is one flat vector because brax SAC refuses dicts. This module knows
 nothing of NetAIF.
 
+The observed valve pose is filtered here (config.filter; envs/valve/filters.py), so every
+method sees the same filtered observation. With filter.kind "none" and no experiment values
+(`apply_experiment`) the program is exactly the unfiltered one: both are static branches.
+
 A physics blow-up (non-finite or runaway state) or a non-finite action marks that
 environment failed: its previous, finite state is kept and `done` is set, so no NaN
 reaches the observation, the reward or any other environment of the batch.
@@ -21,7 +25,7 @@ import jax.numpy as jnp
 from envs.mjx_import import mjx  # first: quiets mjx's warp message before brax imports mjx
 from brax.envs.base import Env, State  # noqa: E402
 
-from envs.valve import perturbation, randomization, scene
+from envs.valve import filters, perturbation, randomization, scene
 from envs.valve.config import SHAPES, ValveConfig, default_config
 
 # Flat observation layout: (name, size). Angles in rad, positions in m, in the arm base frame.
@@ -158,6 +162,7 @@ class ValveEnv(Env):
             "previous_action": jnp.zeros(ACTION_SIZE),
         }
         info.update(self._measure(data, obs_key, info["target_angle_rad"]))
+        self._filter(info, first=True)
         zero = jnp.zeros(())
         metrics = self._metrics(info, zero, zero, zero)
         return State(pipeline_state=data, obs=self._observation(data, info), reward=zero,
@@ -180,9 +185,10 @@ class ValveEnv(Env):
 
         rng, motion_key, obs_key = jax.random.split(info["rng"], 3)
         time_s = info["time_s"] + cfg.scene.ctrl_dt_s
+        disturbance = self._disturbance(info)
         if cfg.disturbance.moves_valve:  # static: scenes without motion pay nothing for it
             motion, offset_m, tilt_rad = perturbation.step_motion(
-                info["motion"], motion_key, time_s, cfg.scene.ctrl_dt_s, cfg.disturbance)
+                info["motion"], motion_key, time_s, cfg.scene.ctrl_dt_s, disturbance)
             base = self._valve_base_body()
             data = data.replace(
                 mocap_pos=(jnp.asarray(self.mj_model.body_pos[base]) + offset_m)[None],
@@ -202,7 +208,8 @@ class ValveEnv(Env):
         info["time_s"] = time_s
         info["failed"] = jnp.maximum(info["failed"], failed_now.astype(jnp.float32))
         info["previous_action"] = action
-        info.update(self._measure(data, obs_key, info["target_angle_rad"]))
+        info.update(self._measure(data, obs_key, info["target_angle_rad"], disturbance))
+        self._filter(info, first=False)
         reward, angle_term, effort_term = self._reward(info, action)
         reward = jnp.where(frozen, 0.0, reward)
         done = jnp.maximum(state.done, failed_now.astype(jnp.float32))
@@ -210,6 +217,26 @@ class ValveEnv(Env):
         metrics = {**state.metrics, **self._metrics(info, angle_term, effort_term, failed_now.astype(jnp.float32))}
         return state.replace(pipeline_state=data, obs=self._observation(data, info), reward=reward,
                              done=done, metrics=metrics, info=info)
+
+    def apply_experiment(self, state: State, disturbance_gain: jax.Array, filter_stages: jax.Array) -> State:
+        """Per-env experiment values on a freshly reset state of one env (vmap for a batch).
+
+        disturbance_gain [6]: factors in [0, 1] on the config's disturbance amplitudes, speeds
+        and noise sds (perturbation.SCALED_FIELDS order); filter_stages [2]: Kalman on,
+        low-pass on (as floats), overriding filter.kind. Stored in info["experiment"], read by
+        every later step; the first observation is re-drawn with them (and the filter
+        restarted from it). This lets one compiled program run a whole grid of disturbance
+        levels and filter cases: the values are data, not config.
+        """
+        info = dict(state.info)
+        info["experiment"] = {"disturbance_gain": jnp.asarray(disturbance_gain, jnp.float32),
+                              "filter_stages": jnp.asarray(filter_stages, jnp.float32)}
+        rng, obs_key = jax.random.split(info["rng"])
+        info["rng"] = rng
+        data = state.pipeline_state
+        info.update(self._measure(data, obs_key, info["target_angle_rad"], self._disturbance(info)))
+        self._filter(info, first=True)
+        return state.replace(obs=self._observation(data, info), info=info)
 
     def grip_jacobian(self, model, data) -> jax.Array:
         """Jacobian [6, 6] of the grip site (rows: linear m, angular rad; columns: arm joints).
@@ -244,14 +271,38 @@ class ValveEnv(Env):
         import mujoco
         return mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, "valve_base")
 
-    def _measure(self, data, obs_key, target_angle_rad) -> dict:
+    def _disturbance(self, info):
+        """The disturbance numbers of one env: the config's, or scaled by its experiment gains."""
+        if "experiment" in info:  # static: present only after apply_experiment
+            return perturbation.scaled(self.config.disturbance, info["experiment"]["disturbance_gain"])
+        return self.config.disturbance
+
+    def _filter(self, info: dict, first: bool) -> None:
+        """Replaces info's observed pose by its filtered value (in place); keeps the raw one.
+
+        Static: with filter.kind "none" and no experiment this adds nothing to the program.
+        """
+        cfg = self.config.filter
+        if cfg.kind == "none" and "experiment" not in info:
+            return
+        raw = (info["observed_handle_pos_m"], info["observed_valve_angle_rad"], info["observed_valve_axis"])
+        info["raw_observed_handle_pos_m"], info["raw_observed_valve_angle_rad"], info["raw_observed_valve_axis"] = raw
+        if first:
+            info["filter"] = filters.init(cfg, *raw)
+            return
+        stages = info["experiment"]["filter_stages"] if "experiment" in info else None
+        info["filter"], filtered = filters.step(cfg, info["filter"], *raw, self.config.scene.ctrl_dt_s, stages)
+        info["observed_handle_pos_m"], info["observed_valve_angle_rad"], info["observed_valve_axis"] = filtered
+
+    def _measure(self, data, obs_key, target_angle_rad, disturbance=None) -> dict:
         """True and observed task quantities for one environment (what info carries)."""
         ix = self.index
         valve_angle = data.qpos[ix["valve_qpos"]]
         handle_pos = data.site_xpos[ix["handle_site"]]
         valve_axis = data.xmat[ix["valve_body"]][:, 2]
         obs_pos, obs_angle, obs_axis = perturbation.observe(
-            obs_key, handle_pos, valve_angle, valve_axis, self.config.disturbance)
+            obs_key, handle_pos, valve_angle, valve_axis,
+            self.config.disturbance if disturbance is None else disturbance)
         grip_mat = data.site_xmat[ix["grip_site"]]
         return {
             "valve_angle_rad": valve_angle,

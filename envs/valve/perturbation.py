@@ -8,6 +8,7 @@ Sensor noise corrupts only what a controller observes, never the physics.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -15,6 +16,32 @@ import jax.numpy as jnp
 from envs.valve.config import DisturbanceConfig
 
 RAMP_S = 2.0  # circular motions fade in over this time, so that t = 0 matches the grasp pose
+DEG = math.pi / 180.0  # the same double math.radians multiplies by, but usable on traced values
+# Fields an experiment may scale per env (ValveEnv.apply_experiment's disturbance_gain [6]).
+SCALED_FIELDS = ("location_circle_amplitude_m", "orientation_circle_amplitude_deg", "location_walk_speed_m_s",
+                 "orientation_walk_speed_deg_s", "location_noise_m", "orientation_noise_deg")
+
+
+class DisturbanceValues(NamedTuple):
+    """A DisturbanceConfig's numbers as (possibly traced, per-env) values: what scaled() returns."""
+
+    location_circle_amplitude_m: jax.Array
+    orientation_circle_amplitude_deg: jax.Array
+    location_walk_speed_m_s: jax.Array
+    orientation_walk_speed_deg_s: jax.Array
+    location_noise_m: jax.Array
+    orientation_noise_deg: jax.Array
+    circle_frequency_hz: float
+
+
+def scaled(cfg: DisturbanceConfig, gain: jax.Array) -> DisturbanceValues:
+    """cfg's amplitudes, speeds and noise sds times gain [6] (SCALED_FIELDS order) for one env.
+
+    The config holds the largest value of an experiment's grid; each env's gain in [0, 1]
+    picks its point, so one compiled program serves every grid point (values are data).
+    """
+    return DisturbanceValues(**{name: getattr(cfg, name) * gain[i] for i, name in enumerate(SCALED_FIELDS)},
+                             circle_frequency_hz=cfg.circle_frequency_hz)
 
 
 def init_motion() -> dict:
@@ -26,23 +53,23 @@ def _unit(v: jax.Array) -> jax.Array:
     return v / jnp.maximum(jnp.linalg.norm(v), 1e-9)
 
 
-def step_motion(motion: dict, rng: jax.Array, time_s: jax.Array, dt_s: float,
-                cfg: DisturbanceConfig):
+def step_motion(motion: dict, rng: jax.Array, time_s: jax.Array, dt_s: float, cfg):
     """Advances the valve motion by dt. Returns (new motion state, location offset m [3], tilt rad [2]).
 
     Circular motions run on a circle of radius = amplitude that passes through the start pose;
-    random walks move `speed * dt` per step in a fresh random direction.
+    random walks move `speed * dt` per step in a fresh random direction. cfg: a
+    DisturbanceConfig or DisturbanceValues.
     """
     k_loc, k_tilt = jax.random.split(rng)
     walk_loc = motion["walk_location_m"] + cfg.location_walk_speed_m_s * dt_s * _unit(
         jax.random.normal(k_loc, (3,)))
-    walk_tilt = motion["walk_tilt_rad"] + math.radians(cfg.orientation_walk_speed_deg_s) * dt_s * _unit(
+    walk_tilt = motion["walk_tilt_rad"] + cfg.orientation_walk_speed_deg_s * DEG * dt_s * _unit(
         jax.random.normal(k_tilt, (2,)))
     omega = 2.0 * math.pi * cfg.circle_frequency_hz
     ramp = jnp.clip(time_s / RAMP_S, 0.0, 1.0)
     circle = jnp.stack([jnp.cos(omega * time_s) - 1.0, jnp.sin(omega * time_s)])
     loc = walk_loc + jnp.concatenate([cfg.location_circle_amplitude_m * ramp * circle, jnp.zeros(1)])
-    tilt = walk_tilt + math.radians(cfg.orientation_circle_amplitude_deg) * ramp * jnp.stack(
+    tilt = walk_tilt + cfg.orientation_circle_amplitude_deg * DEG * ramp * jnp.stack(
         [jnp.sin(omega * time_s), 1.0 - jnp.cos(omega * time_s)])
     return {"walk_location_m": walk_loc, "walk_tilt_rad": walk_tilt}, loc, tilt
 
@@ -56,13 +83,14 @@ def tilt_quat(tilt_rad: jax.Array) -> jax.Array:
 
 
 def observe(rng: jax.Array, handle_pos_m: jax.Array, valve_angle_rad: jax.Array,
-            valve_axis: jax.Array, cfg: DisturbanceConfig):
+            valve_axis: jax.Array, cfg):
     """Sensor model: Gaussian noise on the observed handle position, valve angle and axis.
 
     Returns (observed handle position m [3], observed angle rad [], observed unit axis [3]).
+    cfg: a DisturbanceConfig or DisturbanceValues.
     """
     k_pos, k_ang, k_axis = jax.random.split(rng, 3)
-    sigma_rad = math.radians(cfg.orientation_noise_deg)
+    sigma_rad = cfg.orientation_noise_deg * DEG
     pos = handle_pos_m + cfg.location_noise_m * jax.random.normal(k_pos, (3,))
     angle = valve_angle_rad + sigma_rad * jax.random.normal(k_ang)
     axis = _unit(valve_axis + sigma_rad * jax.random.normal(k_axis, (3,)))
