@@ -55,7 +55,32 @@ def _ik_step(env, model, env_state, position_error_m, rotation_error_rad, law: C
     jacobian = env.grip_jacobian(model, env_state.pipeline_state)
     task_error = jnp.concatenate([law.position_gain * position_error_m, rotation_error_rad])
     gram = jacobian @ jacobian.T + law.damping ** 2 * jnp.eye(6)
-    return jacobian.T @ jnp.linalg.solve(gram, task_error)
+    return jacobian.T @ spd_solve(gram, task_error)
+
+
+def spd_solve(matrix: jax.Array, rhs: jax.Array) -> jax.Array:
+    """x [n] with matrix @ x = rhs, for a small symmetric positive-definite matrix [n, n].
+
+    A Cholesky factorization unrolled at trace time into scalar arithmetic. Why not
+    jnp.linalg.solve: vmapped over thousands of envs it becomes a batched LU library call
+    on the GPU (cuSolver/cuBLAS getrf), which XLA cannot fuse with the rest of the step;
+    these n(n+1)/2 multiply-adds fuse into the surrounding kernel. The damping term keeps
+    the damped Gram matrix positive definite, so no pivoting is needed.
+    """
+    n = matrix.shape[-1]
+    lower = [[None] * n for _ in range(n)]
+    for j in range(n):
+        diagonal = matrix[j, j] - sum(lower[j][k] * lower[j][k] for k in range(j))
+        lower[j][j] = jnp.sqrt(diagonal)
+        for i in range(j + 1, n):
+            lower[i][j] = (matrix[i, j] - sum(lower[i][k] * lower[j][k] for k in range(j))) / lower[j][j]
+    forward = [None] * n  # L y = rhs
+    for i in range(n):
+        forward[i] = (rhs[i] - sum(lower[i][k] * forward[k] for k in range(i))) / lower[i][i]
+    solution = [None] * n  # L^T x = y
+    for i in reversed(range(n)):
+        solution[i] = (forward[i] - sum(lower[k][i] * solution[k] for k in range(i + 1, n))) / lower[i][i]
+    return jnp.stack(solution)
 
 
 def _alignment(info) -> jax.Array:

@@ -170,3 +170,19 @@ def test_run_config_json_round_trip():
     run = RunConfig(envs=8, iterations=300).replace(**{"network.threshold": 0.3, "env.shape": "mixed",
                                                        "network.hidden_widths": [14], "network.strides": [7, 7]})
     assert RunConfig.from_json(run.to_json()) == run
+
+
+def test_control_law_spd_solve_matches_a_float64_solve():
+    """The control law's unrolled Cholesky (fusable on GPU) solves damped Gram systems."""
+    from netaif_jax.control_laws import spd_solve
+    rng = np.random.default_rng(0)
+    solve = jax.jit(jax.vmap(spd_solve))
+    jacobians = rng.normal(size=(64, 6, 6)).astype(np.float32)
+    jacobians[:8, :, 5] = 0.0  # singular Jacobians: only the damping keeps the Gram matrix definite
+    grams = jacobians @ jacobians.transpose(0, 2, 1) + 0.05 ** 2 * np.eye(6, dtype=np.float32)
+    rhs = rng.normal(size=(64, 6)).astype(np.float32)
+    exact = np.linalg.solve(grams.astype(np.float64), rhs.astype(np.float64)[..., None])[..., 0]
+    got = np.asarray(solve(jnp.asarray(grams), jnp.asarray(rhs)))
+    relative = np.abs(got - exact).max(axis=1) / np.abs(exact).max(axis=1)
+    assert relative.max() < 2e-3, relative.max()          # singular + damped: cond ~ 1e4
+    assert np.median(relative) < 1e-5, np.median(relative)
