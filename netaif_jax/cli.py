@@ -134,6 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
     baseline_cli.add_commands(sub)
     from sweeps import cli as sweep_cli
     sweep_cli.add_commands(sub)
+    from netaif_jax import reproduce
+    reproduce.add_commands(sub)
     return parser
 
 

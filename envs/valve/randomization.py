@@ -58,8 +58,26 @@ def property_factors(rng: jax.Array, config: ValveConfig) -> dict:
     return {name: jnp.maximum(f, FACTOR_FLOOR) for name, f in factors.items()}
 
 
+def property_factors_per_env(rng: jax.Array, case_id: jax.Array, deviation: jax.Array) -> dict:
+    """property_factors with the case (index into CASES) and deviation as data, not config.
+
+    The same keys and draws, so one compiled program can hold a whole grid of cases and
+    deviations (the values agree with property_factors to float rounding).
+    """
+    from envs.valve.config import CASES
+    keys = jax.random.split(rng, len(PROPERTIES))
+    varies = jnp.asarray([[name in CASE_PROPERTIES[case] for name in PROPERTIES] for case in CASES])
+    factors = {}
+    for p, (key, name) in enumerate(zip(keys, PROPERTIES)):
+        draw = jax.random.uniform(key, (), minval=1.0 - deviation, maxval=1.0 + deviation)
+        factors[name] = jnp.where(varies[case_id, p], draw, 1.0)
+    factors["friction"] = factors["friction"] * jnp.where(case_id == CASES.index("C"), 1.0 - deviation, 1.0)
+    return {name: jnp.maximum(f, FACTOR_FLOOR) for name, f in factors.items()}
+
+
 def randomize(model, rng: jax.Array, config: ValveConfig,
-              shape_ids: Optional[jax.Array] = None) -> Tuple[object, object]:
+              shape_ids: Optional[jax.Array] = None, case_ids: Optional[jax.Array] = None,
+              deviations: Optional[jax.Array] = None) -> Tuple[object, object]:
     """Builds a batch of models that differ per environment.
 
     Args:
@@ -67,6 +85,8 @@ def randomize(model, rng: jax.Array, config: ValveConfig,
       rng: keys of shape [B, 2] (or [B] typed keys), one per environment.
       config: supplies case, deviation and shape.
       shape_ids: optional int [B] handle shape per environment; default from `config.shape`.
+      case_ids, deviations: optional int [B] (index into CASES) and float [B]: each env's own
+        case and deviation instead of the config's (a robustness grid in one batch).
     Returns:
       (batched mjx.Model, in_axes): the batched fields carry a leading axis B.
     """
@@ -82,8 +102,15 @@ def randomize(model, rng: jax.Array, config: ValveConfig,
     valve_dof = index["valve_dof"]
     arm_act = jnp.asarray(index["arm_actuators"])
 
-    def one(key, shape_id):
-        f = property_factors(key, config)
+    per_env = case_ids is not None
+    if per_env:
+        case_ids = jnp.asarray(case_ids, jnp.int32)
+        deviations = jnp.asarray(deviations, jnp.float32)
+    else:  # placeholders, unused: the config's case and deviation are static
+        case_ids = deviations = jnp.zeros(n_envs)
+
+    def one(key, shape_id, case_id, deviation):
+        f = property_factors_per_env(key, case_id, deviation) if per_env else property_factors(key, config)
         # Park the inactive handles along the valve axis, far above every finger.
         inactive = jnp.arange(len(SHAPES)) != shape_id
         geom_pos = model.geom_pos.at[handle_geoms, 2].set(handle_z + inactive * scene.PARK_OFFSET_M)
@@ -104,7 +131,7 @@ def randomize(model, rng: jax.Array, config: ValveConfig,
 
     fields = ("geom_pos", "geom_friction", "body_mass", "body_inertia", "dof_damping",
               "dof_frictionloss", "actuator_gainprm", "actuator_biasprm", "actuator_forcerange")
-    values = jax.vmap(one)(rng, shape_ids)
+    values = jax.vmap(one)(rng, shape_ids, case_ids, deviations)
     batched = model.tree_replace(dict(zip(fields, values)))
     in_axes = jax.tree_util.tree_map(lambda _: None, model)
     in_axes = in_axes.tree_replace({name: 0 for name in fields})

@@ -1,0 +1,508 @@
+"""`netaif reproduce`: the paper's Tables 1-8 and Fig. 6, measured on our engine beside the paper's.
+
+Each experiment is a declared grid. Every grid point is data in one batch, not config: the
+randomization case and deviation go into the per-env models (randomization.randomize's
+case_ids/deviations), valve motion, sensor noise and the filter case into each env's
+info["experiment"] (ValveEnv.apply_experiment). So NetAIF runs every row of every
+experiment through one compiled program pair (init + chunk) of one batch size, the PD and
+RL baselines through one shared-harness program each (baselines/evaluate.py). Bisection
+rounds (Tables 5-6) are further batches of the same program. Python only lays out rows,
+drives chunks and writes the report (netaif_jax/report.py); it never changes numerics.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import time
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from envs.config_util import ConfigError, check_choice, check_positive_int, check_range, fail
+from envs.valve.config import CASES, SHAPES
+from netaif_jax.config import RunConfig
+from sweeps import bisection
+
+SIZES = ("full", "quick", "tiny")
+FILTER_CASES = {"A": (0.0, 0.0), "B": (1.0, 0.0), "C": (1.0, 1.0)}  # (Kalman on, low-pass on), Table 6
+# Table 5-6 tests: name -> (perturbation.SCALED_FIELDS index, unit, table, filter case).
+TESTS: Dict[str, Tuple[int, str, str, str]] = {
+    "location_circle": (0, "m", "table5", "A"),
+    "orientation_circle": (1, "deg", "table5", "A"),
+    "location_walk": (2, "m/s", "table5", "A"),
+    "orientation_walk": (3, "deg/s", "table5", "A"),
+    **{f"location_noise_{c}": (4, "m", "table6", c) for c in FILTER_CASES},
+    **{f"orientation_noise_{c}": (5, "deg", "table6", c) for c in FILTER_CASES},
+}
+TEST_GRID = {"location_circle": "location_circle_m", "orientation_circle": "orientation_circle_deg",
+             "location_walk": "location_walk_m_s", "orientation_walk": "orientation_walk_deg_s",
+             **{f"location_noise_{c}": "location_noise_m" for c in FILTER_CASES},
+             **{f"orientation_noise_{c}": "orientation_noise_deg" for c in FILTER_CASES}}
+DISTURBANCE_FIELD = {"location_circle_m": "location_circle_amplitude_m",
+                     "orientation_circle_deg": "orientation_circle_amplitude_deg",
+                     "location_walk_m_s": "location_walk_speed_m_s",
+                     "orientation_walk_deg_s": "orientation_walk_speed_deg_s",
+                     "location_noise_m": "location_noise_m", "orientation_noise_deg": "orientation_noise_deg"}
+
+
+def _grid(low: float, high: float, n: int) -> Tuple[float, ...]:
+    """n increasing values, geometric from low to high (tolerances span decades)."""
+    return tuple(float(f"{v:.4g}") for v in np.geomspace(low, high, n))
+
+
+@dataclasses.dataclass(frozen=True)
+class ReproduceConfig:
+    """Sizes of one reproduction; `size` names the preset it came from (see preset())."""
+
+    size: str = "full"
+    iterations: int = 2000               # the paper's 2,000 training iterations
+    seeds: int = 64                      # envs (each its own network, model and noise) per shape and grid point
+    robustness_shapes: Tuple[str, ...] = SHAPES
+    deviations: Tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)   # Fig. 6; must hold 0 and 0.75
+    points_per_round: int = 3            # bisection: grid points per test and round
+    location_circle_m: Tuple[float, ...] = _grid(0.005, 0.2, 15)
+    orientation_circle_deg: Tuple[float, ...] = _grid(1.0, 60.0, 15)
+    location_walk_m_s: Tuple[float, ...] = _grid(0.005, 0.8, 15)
+    orientation_walk_deg_s: Tuple[float, ...] = _grid(0.5, 80.0, 15)
+    location_noise_m: Tuple[float, ...] = _grid(0.0005, 0.3, 15)
+    orientation_noise_deg: Tuple[float, ...] = _grid(0.1, 60.0, 15)
+    accuracy_threshold_pct: float = 95.0  # Tables 5-6's criterion
+    tolerance_deg: float = 0.5
+    chunk: int = 100
+    trace_every: int = 20
+    deploy_steps: int = 2000             # Table 8: recorded native-MuJoCo episode length
+    deploy_repeats: int = 5
+    seed: int = 0
+    time_budget_s: float = 0.0           # 0: none; else no new bisection round starts after it
+
+    def __post_init__(self):
+        check_choice("size", self.size, SIZES)
+        for name in ("iterations", "seeds", "points_per_round", "chunk", "deploy_steps", "deploy_repeats"):
+            check_positive_int(name, getattr(self, name))
+        check_positive_int("trace_every", self.trace_every, minimum=0)
+        if self.iterations % min(self.chunk, self.iterations):
+            fail("chunk", self.chunk, f"must divide iterations={self.iterations}")
+        if self.trace_every and self.chunk % self.trace_every:
+            fail("trace_every", self.trace_every, f"must divide chunk={self.chunk}")
+        for shape in self.robustness_shapes:
+            check_choice("robustness_shapes", shape, SHAPES)
+        if 0.0 not in self.deviations or 0.75 not in self.deviations:
+            fail("deviations", self.deviations, "must include 0 (default case) and 0.75 (Tables 3-4)")
+        for d in self.deviations:
+            check_range("deviations", d, 0.0, 1.0)
+        for grid in TEST_GRID.values():
+            values = getattr(self, grid)
+            bisection.start(values)
+            if values[0] <= 0:
+                fail(grid, values, "must be positive (zero disturbance is the default case)")
+        check_range("accuracy_threshold_pct", self.accuracy_threshold_pct, 0.0, 100.0)
+        check_range("tolerance_deg", self.tolerance_deg, 0.0, low_inclusive=False)
+        check_positive_int("seed", self.seed, minimum=0)
+        check_range("time_budget_s", self.time_budget_s, 0.0)
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ReproduceConfig":
+        from envs.config_util import from_dict
+        return from_dict(cls, data)
+
+
+def preset(size: str, **overrides) -> ReproduceConfig:
+    """full: one H100/H200 in ~5 minutes; quick: 2 CPU cores in well under 30 minutes;
+    tiny: the test's size (a few CPU minutes, numbers meaningless)."""
+    check_choice("size", size, SIZES)
+    if size == "quick":
+        base = dict(iterations=1000, seeds=2, robustness_shapes=SHAPES, deviations=(0.0, 0.5, 0.75, 1.0),
+                    points_per_round=1, location_circle_m=_grid(0.005, 0.2, 7),
+                    orientation_circle_deg=_grid(1.0, 60.0, 7), location_walk_m_s=_grid(0.005, 0.8, 7),
+                    orientation_walk_deg_s=_grid(0.5, 80.0, 7), location_noise_m=_grid(0.0005, 0.3, 7),
+                    orientation_noise_deg=_grid(0.1, 60.0, 7), deploy_steps=1000, deploy_repeats=2)
+        base["seeds"] = 2
+    elif size == "tiny":
+        base = dict(iterations=40, seeds=1, robustness_shapes=("square",), deviations=(0.0, 0.75),
+                    points_per_round=1, chunk=20, trace_every=10, location_circle_m=(0.01, 0.1),
+                    orientation_circle_deg=(2.0, 20.0), location_walk_m_s=(0.02, 0.2),
+                    orientation_walk_deg_s=(2.0, 20.0), location_noise_m=(0.005, 0.05),
+                    orientation_noise_deg=(2.0, 20.0), deploy_steps=100, deploy_repeats=1)
+    else:
+        base = {}
+    return ReproduceConfig(size=size, **{**base, **overrides})
+
+
+# ----- rows: one env each ------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    """One grid point of one experiment; each shape of it gets `seeds` envs."""
+
+    experiment: str          # "fig6", "table5" or "table6"
+    test: str                # fig6: the case ("default", "A", "B", "C"); else a TESTS name
+    case: str = "default"
+    deviation: float = 0.0
+    value: float = 0.0       # disturbance value (test unit)
+    grid_index: int = -1
+    filter_case: str = "A"
+
+
+def fig6_cells(cfg: ReproduceConfig) -> List[Cell]:
+    cells = [Cell("fig6", "default")]
+    cells += [Cell("fig6", case, case=case, deviation=d) for case in ("A", "B", "C") for d in cfg.deviations if d > 0]
+    return cells
+
+
+def test_cell(cfg: ReproduceConfig, test: str, index: int) -> Cell:
+    _, _, table, filter_case = TESTS[test]
+    return Cell(table, test, value=getattr(cfg, TEST_GRID[test])[index], grid_index=index, filter_case=filter_case)
+
+
+def layout(cells: Sequence[Cell], shapes_of, seeds: int) -> List[Tuple[Cell, int]]:
+    """(cell, shape id) per env: for each cell, its shapes x seeds envs."""
+    return [(cell, SHAPES.index(shape)) for cell in cells for shape in shapes_of(cell) for _ in range(seeds)]
+
+
+def grid_arrays(cfg: ReproduceConfig, rows: Sequence[Tuple[Cell, int]], size: int) -> Dict[str, np.ndarray]:
+    """Per-env arrays of a batch of `size` envs (rows padded by repeating the last one)."""
+    rows = list(rows) + [rows[-1]] * (size - len(rows))
+    gains = np.zeros((size, 6), np.float32)
+    stages = np.zeros((size, 2), np.float32)
+    for i, (cell, _) in enumerate(rows):
+        if cell.experiment != "fig6":
+            field, _, _, filter_case = TESTS[cell.test]
+            grid = getattr(cfg, TEST_GRID[cell.test])
+            gains[i, field] = cell.value / max(grid)
+            stages[i] = FILTER_CASES[filter_case]
+    return {"shape_ids": np.asarray([s for _, s in rows], np.int32),
+            "case_ids": np.asarray([CASES.index(c.case) for c, _ in rows], np.int32),
+            "deviations": np.asarray([c.deviation for c, _ in rows], np.float32),
+            "disturbance_gain": gains, "filter_stages": stages}
+
+
+# ----- NetAIF on a grid batch ----------------------------------------------------------------------
+def netaif_run_config(cfg: ReproduceConfig, base: RunConfig, n_envs: int) -> RunConfig:
+    """The batch's RunConfig: the base network and control law, mixed shapes, the grids'
+    largest disturbances as the env's (each env scales them), the Kalman + low-pass filter
+    built in (each env's stages pick case A, B or C)."""
+    changes = {f"env.disturbance.{DISTURBANCE_FIELD[g]}": max(getattr(cfg, g)) for g in DISTURBANCE_FIELD}
+    changes.update({"env.shape": "mixed", "env.case": "default", "env.deviation": 0.0,
+                    "env.filter.kind": "kalman+lowpass"})
+    return base.replace(envs=n_envs, iterations=cfg.iterations, chunk=min(cfg.chunk, cfg.iterations),
+                        trace_every=cfg.trace_every, tolerance_deg=cfg.tolerance_deg, devices=1,
+                        seed=cfg.seed, **changes)
+
+
+def grid_experiment_class():
+    """rollout.Experiment whose per-env models and disturbances come from grid arrays (data)."""
+    import jax
+    import jax.numpy as jnp
+    from envs.valve import randomization
+    from netaif_jax import network, rollout
+
+    class GridExperiment(rollout.Experiment):
+        def grid_models(self, model_keys, shape_ids, case_ids, deviations):
+            return randomization.randomize(self.env.sys, model_keys, self.env.config, shape_ids, case_ids, deviations)
+
+        def init(self, key, grid, template=None):
+            """(params, Carry) as Experiment.init, with each env's shape, case, deviation,
+            disturbance gains and filter stages from `grid` (arrays [B, ...])."""
+            template = self.template() if template is None else template
+            env_key, net_key, param_key = jax.random.split(key, 3)
+            n = self.run.envs
+            model_keys, reset_keys = jnp.split(jax.random.split(env_key, 2 * n), 2)
+            models, in_axes = self.grid_models(model_keys, grid["shape_ids"], grid["case_ids"], grid["deviations"])
+            env_state = jax.vmap(self.env.reset_with, in_axes=(in_axes, 0))(models, reset_keys)
+            env_state = jax.vmap(self.env.apply_experiment)(env_state, grid["disturbance_gain"], grid["filter_stages"])
+            # The chunk program rebuilds the models from these (as Experiment does from model_keys).
+            env_state.info["experiment"].update(case_id=grid["case_ids"], deviation=grid["deviations"])
+            params = self.params(param_key, template.network)
+            net_state = jax.vmap(network.init_state, in_axes=(self.params_in_axes, 0, None))(
+                params, jax.random.split(net_key, n), self.choices)
+            carry = rollout.Carry(env_state=env_state, net_state=net_state,
+                                  law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
+                                  model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
+                                  law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
+            return params, carry
+
+        def advance(self, params, carry, n_iterations: int):
+            experiment = carry.env_state.info["experiment"]
+            models, in_axes = self.grid_models(carry.model_keys, carry.shape_ids, experiment["case_id"],
+                                               experiment["deviation"])
+            return jax.lax.scan(lambda c, _: self.iterate(params, c, models, in_axes), carry, None,
+                                length=n_iterations)
+
+    return GridExperiment
+
+
+class NetaifGrid:
+    """Compiles the grid programs once for a batch size and runs batches of rows through them."""
+
+    def __init__(self, cfg: ReproduceConfig, base: RunConfig, batch_envs: int, log):
+        import jax
+        self.cfg = cfg
+        self.run = netaif_run_config(cfg, base, batch_envs)
+        self.experiment = grid_experiment_class()(self.run)
+        self.batch_envs = batch_envs
+        self.log = log
+        start = time.perf_counter()
+        key = jax.random.PRNGKey(0)
+        grid = grid_arrays(cfg, [(Cell("fig6", "default"), 0)], batch_envs)
+        template = self.experiment.template()
+        init = jax.jit(self.experiment.init).lower(key, grid, template).compile()
+        self._init = lambda k, g: init(k, g, template)  # noqa: E731
+        params, carry = jax.eval_shape(self.experiment.init, key, grid, template)
+        self.chunk = min(self.run.chunk, self.run.iterations)
+        self._advance = jax.jit(lambda p, c: self.experiment.advance(p, c, self.chunk)).lower(params, carry).compile()
+        self.compile_s = time.perf_counter() - start
+        self.compiles = 2
+        self.flops_network_per_iteration = None
+        self.env_iterations = 0
+        self.run_s = 0.0
+        log(f"NetAIF grid programs compiled for {batch_envs} envs in {self.compile_s:.0f} s")
+
+    def evaluate(self, rows: Sequence[Tuple[Cell, int]], batch_no: int, desc: str) -> dict:
+        """Per-env numpy results of `rows` (at most batch_envs) after the full budget."""
+        import jax
+        from tqdm import tqdm
+        n = len(rows)
+        grid = grid_arrays(self.cfg, rows, self.batch_envs)
+        key = jax.random.fold_in(jax.random.PRNGKey(self.run.seed), batch_no)
+        start = time.perf_counter()
+        params, carry = self._init(key, grid)
+        traces, resets = [], []
+        bar = tqdm(total=self.run.iterations, desc=desc, unit="it", file=sys.stderr, leave=False)
+        for _ in range(self.run.iterations // self.chunk):
+            carry, out = self._advance(params, carry)
+            if self.run.trace_every:
+                traces.append(np.asarray(out.error_deg[self.run.trace_every - 1::self.run.trace_every, :n]))
+            resets.append(np.asarray(out.resets[:, :n].sum(axis=0)))
+            bar.update(self.chunk)
+        bar.close()
+        if self.flops_network_per_iteration is None:
+            self.flops_network_per_iteration = self.experiment.network_flops_per_iteration(params, carry)
+            self.compiles += 1
+        info = carry.env_state.info
+        final = np.abs(np.asarray(info["angle_error_deg"]))[:n]
+        converged = final <= self.run.tolerance_deg
+        last_outside = np.asarray(carry.last_outside)[:n]
+        self.run_s += time.perf_counter() - start
+        self.env_iterations += self.batch_envs * self.run.iterations
+        return {"final_error_deg": final, "converged": converged,
+                "iterations_to_convergence": np.where(converged, last_outside + 1, -1),
+                "failed": (np.asarray(info["failed"]) > 0)[:n], "shape_id": np.asarray(carry.shape_ids)[:n],
+                "resets_total": np.asarray(carry.net_state.resets_total)[:n],
+                "error_trace_deg": np.concatenate(traces, 0) if traces else np.zeros((0, n)),
+                "resets_per_chunk": np.stack(resets, 0)}
+
+
+# ----- baselines (shared harness) on the Fig. 6 grid ------------------------------------------------
+def grid_env(env_config, grid: Dict[str, np.ndarray]):
+    """A ValveEnv whose randomize() builds the grid's per-env shapes, cases and deviations, so
+    baselines/evaluate.py (which asks env.randomize for its batch) runs the whole grid at once."""
+    import jax.numpy as jnp
+    from envs.valve import randomization
+    from envs.valve.env import ValveEnv
+
+    class GridValveEnv(ValveEnv):
+        def randomize(self, rng, shape_ids=None):
+            return randomization.randomize(self.sys, rng, self.config, jnp.asarray(grid["shape_ids"]),
+                                           jnp.asarray(grid["case_ids"]), jnp.asarray(grid["deviations"]))
+
+        def default_shape_ids(self, n_envs):
+            return grid["shape_ids"][:n_envs]
+
+    return GridValveEnv(env_config)
+
+
+def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunConfig,
+                      rows: Sequence[Tuple[Cell, int]], log) -> Tuple[dict, dict]:
+    """(per-env results, info) of PD (run_dir None) or a trained RL run folder on `rows`."""
+    import jax
+    import jax.numpy as jnp
+    from baselines import evaluate
+    env_config = base.env.replace(shape="mixed", case="default", deviation=0.0)
+    grid = grid_arrays(cfg, rows, len(rows))
+    env = grid_env(env_config, grid)
+    if run_dir is None:
+        from baselines import pd
+        pd_config = pd.PDConfig()
+        policy = pd.make_policy(env, pd_config, base.control_law)
+        init_state = lambda key: jnp.zeros((), jnp.int32)  # noqa: E731
+        info = {"method": "pd", "summary": {"kp": pd_config.kp, "kd": pd_config.kd, "training_iterations": 0,
+                                             "model_bytes": 8}}
+    else:
+        from baselines import rl
+        policy, init_state, summary = rl.load_policy(run_dir, env)
+        info = {"method": summary.get("method", os.path.basename(run_dir.rstrip("/"))), "summary": summary,
+                "run_dir": run_dir}
+    key = jax.random.PRNGKey(cfg.seed + 17)
+    result = evaluate.evaluate(env_config, policy, init_state, len(rows), cfg.iterations, key,
+                               cfg.tolerance_deg, env=env)
+    log(f"{info['method']}: {len(rows)} envs x {cfg.iterations} iterations in {result['wall_s']:.0f} s "
+        f"(+{result['compile_s']:.0f} s compile)")
+    info.update(wall_s=result["wall_s"], compile_s=result["compile_s"])
+    return result, info
+
+
+# ----- the whole reproduction ----------------------------------------------------------------------
+def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, round_no: int):
+    import pandas as pd
+    frame = pd.DataFrame([dataclasses.asdict(c) for c, _ in rows])
+    frame["shape"] = [SHAPES[s] for _, s in rows]
+    frame["method"] = method
+    frame["round"] = round_no
+    for name in ("final_error_deg", "converged", "iterations_to_convergence", "failed"):
+        frame[name] = np.asarray(result[name])[: len(rows)]
+    if "resets_total" in result:
+        frame["resets_total"] = np.asarray(result["resets_total"])[: len(rows)]
+    return frame
+
+
+def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str], out_dir: str,
+            log=None) -> dict:
+    """Runs every experiment and returns what the report needs (also stored under out_dir)."""
+    import jax
+    import pandas as pd
+    from netaif_jax import metrics
+    log = log or (lambda msg: print(f"[reproduce] {msg}", file=sys.stderr, flush=True))
+    wall_start = time.perf_counter()
+    os.makedirs(out_dir, exist_ok=True)
+    all_shapes = lambda cell: SHAPES  # noqa: E731
+    robust_shapes = lambda cell: cfg.robustness_shapes  # noqa: E731
+    fig6 = layout(fig6_cells(cfg), all_shapes, cfg.seeds)
+    tests = list(TESTS)
+    brackets = {t: bisection.start(getattr(cfg, TEST_GRID[t])) for t in tests}
+
+    def round_rows():
+        proposals = {t: bisection.propose(brackets[t], cfg.points_per_round) for t in tests}
+        cells = [test_cell(cfg, t, i) for t in tests for i in proposals[t]]
+        return proposals, layout(cells, robust_shapes, cfg.seeds)
+
+    proposals, first = round_rows()
+    batch_envs = len(fig6) + len(first)   # the largest batch: round 1 also carries Fig. 6
+    frames, traces = [], {}
+    netaif = NetaifGrid(cfg, base, batch_envs, log)
+    round_no, stopped_early = 0, False
+    rows = fig6 + first
+    while True:
+        round_no += 1
+        log(f"NetAIF round {round_no}: {len(rows)} envs ({sum(len(p) for p in proposals.values())} bisection points)")
+        result = netaif.evaluate(rows, round_no, f"NetAIF round {round_no}")
+        frame = results_frame("NetAIF", rows, result, round_no)
+        frames.append(frame)
+        if round_no == 1:
+            traces = {k: result[k][:, : len(fig6)] for k in ("error_trace_deg", "resets_per_chunk")}
+            traces["cells"] = [(c.test, c.deviation, s) for c, s in fig6]
+        tested = frame[frame["experiment"] != "fig6"]
+        for t in tests:
+            mine = tested[tested["test"] == t]
+            indices = proposals[t]
+            passed = [metrics.accuracy_pct(mine[mine["grid_index"] == i]["final_error_deg"].to_numpy(),
+                                           base.env.target_deg) >= cfg.accuracy_threshold_pct for i in indices]
+            brackets[t] = bisection.update(brackets[t], indices, passed)
+        if all(b.done for b in brackets.values()):
+            break
+        if cfg.time_budget_s and time.perf_counter() - wall_start > cfg.time_budget_s:
+            stopped_early = True
+            log("time budget reached: bisection stops with open brackets")
+            break
+        proposals, rows = round_rows()
+    methods = {"NetAIF": {"method": "NetAIF", "summary": {}, "wall_s": netaif.run_s, "compile_s": netaif.compile_s}}
+    # Baselines on the Fig. 6 grid, through the shared harness.
+    for run_dir in [None] + list(baseline_dirs):
+        result, info = evaluate_baseline(run_dir, cfg, base, fig6, log)
+        name = "PD" if run_dir is None else info["method"].upper()
+        frames.append(results_frame(name, fig6, result, 1))
+        methods[name] = info
+    table = pd.concat(frames, ignore_index=True)
+    table.to_parquet(os.path.join(out_dir, "results.parquet"), index=False)
+    from netaif_jax import topology
+    from netaif_jax.config import n_channels
+    counts = topology.build(base.network, n_channels(), n_channels()).counts()
+    deploy = run_deploy_bench(cfg, out_dir, log)
+    return {
+        "table": table, "traces": traces, "brackets": brackets, "stopped_early": stopped_early,
+        "rounds": round_no, "methods": methods, "counts": counts, "deploy": deploy,
+        "flops_network_per_iteration": netaif.flops_network_per_iteration,
+        "compiles": netaif.compiles + len(methods) - 1, "batch_envs": batch_envs,
+        "netaif_env_iterations": netaif.env_iterations, "netaif_run_s": netaif.run_s,
+        "netaif_compile_s": netaif.compile_s, "wall_s": time.perf_counter() - wall_start,
+        "device": jax.devices()[0].device_kind, "run_config": netaif.run,
+        "baselines": {name: m.get("summary", {}) for name, m in methods.items()},
+    }
+
+
+def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log) -> dict:
+    """Table 8: scripts/bench_deploy.py in its own process (it pins itself to one core)."""
+    import subprocess
+    script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "bench_deploy.py")
+    path = os.path.join(out_dir, "bench_deploy.json")
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, script, "--steps", str(cfg.deploy_steps), "--repeats",
+                           str(cfg.deploy_repeats), "--out", path], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"scripts/bench_deploy.py failed:\n{done.stderr[-2000:]}")
+    log(f"deployment timing ({cfg.deploy_steps} steps x {cfg.deploy_repeats}) in {time.perf_counter() - start:.0f} s")
+    with open(path) as f:
+        return json.load(f)
+
+
+def config_hash(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str]) -> str:
+    text = json.dumps({"reproduce": cfg.to_dict(), "netaif": base.to_dict(), "baselines": list(baseline_dirs)},
+                      sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# ----- CLI ----------------------------------------------------------------------------------------
+def cmd_reproduce(args) -> int:
+    size = "quick" if args.quick else (args.size or "full")
+    overrides = {}
+    if args.seeds:
+        overrides["seeds"] = args.seeds
+    if args.iterations:
+        overrides["iterations"] = args.iterations
+    if args.time_budget:
+        overrides["time_budget_s"] = float(args.time_budget)
+    cfg = preset(size, **overrides)
+    base = RunConfig()
+    if args.netaif_config:
+        with open(args.netaif_config) as f:
+            base = RunConfig.from_json(f.read())
+    for run_dir in args.baselines or []:
+        if not os.path.exists(os.path.join(run_dir, "summary.json")):
+            raise ConfigError(f"config field 'baselines' = {run_dir!r} is not allowed: needs a folder written by "
+                              "`netaif baseline METHOD --out DIR` (summary.json and policy_checkpoint/)")
+    netaif_run_config(cfg, base, 1)   # validates the batch config before anything compiles
+    from netaif_jax import runtime
+    runtime.configure()
+    os.makedirs(args.out, exist_ok=True)
+    resolved = {"reproduce": cfg.to_dict(), "netaif": base.to_dict(), "baselines": list(args.baselines or []),
+                "hash": config_hash(cfg, base, args.baselines or [])}
+    with open(os.path.join(args.out, "config.json"), "w") as f:
+        json.dump(resolved, f, indent=2, sort_keys=True)
+    from netaif_jax import report
+    measured = run_all(cfg, base, args.baselines or [], args.out)
+    with open(os.path.join(args.out, "config.json"), "w") as f:
+        resolved["netaif_batch_run"] = measured["run_config"].to_dict()
+        json.dump(resolved, f, indent=2, sort_keys=True)
+    summary = report.write(cfg, measured, args.out)
+    print(summary)
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("reproduce", help="every table and figure of the paper, measured beside the paper's")
+    p.add_argument("--out", required=True, help="folder for REPORT.md, PNGs, results.parquet, config.json")
+    p.add_argument("--quick", action="store_true", help="CPU-sized (2 cores, under 30 minutes); the report says so")
+    p.add_argument("--size", choices=SIZES, default=None, help="preset (default full; --quick = quick)")
+    p.add_argument("--netaif-config", dest="netaif_config", default=None,
+                   help="a RunConfig JSON (e.g. a sweep's best_config.json): its network and control law")
+    p.add_argument("--baselines", nargs="*", default=[], help="run folders of `netaif baseline ppo|sac... --out DIR`")
+    p.add_argument("--seeds", type=int, default=0, help="envs per shape and grid point (overrides the preset)")
+    p.add_argument("--iterations", type=int, default=0, help="iterations per run (overrides the preset)")
+    p.add_argument("--time-budget", dest="time_budget", type=float, default=0.0,
+                   help="seconds; no new bisection round starts after it (open brackets are reported)")
+    p.set_defaults(func=cmd_reproduce)
