@@ -96,7 +96,7 @@ class ReproduceConfig:
             check_range("deviations", d, 0.0, 1.0)
         for grid in TEST_GRID.values():
             values = getattr(self, grid)
-            bisection.start(values)
+            bisection.start(values, grid)
             if values[0] <= 0:
                 fail(grid, values, "must be positive (zero disturbance is the default case)")
         check_range("accuracy_threshold_pct", self.accuracy_threshold_pct, 0.0, 100.0)
@@ -441,8 +441,11 @@ def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log) -> dict:
     script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "bench_deploy.py")
     path = os.path.join(out_dir, "bench_deploy.json")
     start = time.perf_counter()
+    # The NumPy runtime is what is timed; its artifact builder must not claim the GPU this
+    # process already holds.
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     done = subprocess.run([sys.executable, script, "--steps", str(cfg.deploy_steps), "--repeats",
-                           str(cfg.deploy_repeats), "--out", path], capture_output=True, text=True)
+                           str(cfg.deploy_repeats), "--out", path], capture_output=True, text=True, env=env)
     if done.returncode != 0:
         raise RuntimeError(f"scripts/bench_deploy.py failed:\n{done.stderr[-2000:]}")
     log(f"deployment timing ({cfg.deploy_steps} steps x {cfg.deploy_repeats}) in {time.perf_counter() - start:.0f} s")

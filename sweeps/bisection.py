@@ -27,11 +27,12 @@ class Bracket:
         return self.failing - self.passing <= 1
 
 
-def start(grid: Sequence[float]) -> Bracket:
+def start(grid: Sequence[float], field: str = "grid") -> Bracket:
+    """The open bracket of a grid; `field` names it in errors (e.g. the config field)."""
     if len(grid) == 0:
-        fail("grid", list(grid), "needs at least one value")
+        fail(field, list(grid), "needs at least one value")
     if any(b <= a for a, b in zip(grid, grid[1:])):
-        fail("grid", list(grid), "must be strictly increasing")
+        fail(field, list(grid), "must be strictly increasing")
     return Bracket(-1, len(grid))
 
 

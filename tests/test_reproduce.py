@@ -1,0 +1,118 @@
+"""`netaif reproduce` end to end at the test-only tiny size (one run, ~4 CPU minutes cold),
+plus its config checks and the per-env randomization it relies on."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+
+from netaif_jax import runtime
+
+runtime.configure()
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from envs.config_util import ConfigError  # noqa: E402
+from netaif_jax import reproduce  # noqa: E402
+
+SECTIONS = ("## Tables 1-2", "## Table 3", "## Table 4", "## Fig. 6", "### Table 5", "### Table 6",
+            "## Table 7", "## Table 8")
+PLACEHOLDERS = re.compile(r"\b(nan|none|null|todo|tbd|placeholder|xxx)\b", re.IGNORECASE)
+
+
+@pytest.fixture(scope="module")
+def tiny_report(tmp_path_factory):
+    from netaif_jax.cli import main
+    out = str(tmp_path_factory.mktemp("reproduce"))
+    assert main(["reproduce", "--size", "tiny", "--out", out]) == 0
+    with open(os.path.join(out, "REPORT.md")) as f:
+        return out, f.read()
+
+
+def _section(text: str, heading: str) -> str:
+    start = text.index(heading)
+    rest = text[start + len(heading):]
+    ends = [m.start() for m in re.finditer(r"^#{2,3} ", rest, re.MULTILINE)]
+    return rest[: ends[0]] if ends else rest
+
+
+def _table_rows(section: str):
+    lines = [line for line in section.splitlines() if line.startswith("|")]
+    return [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]  # skip header, rule
+
+
+def test_report_has_every_table_numeric(tiny_report):
+    out, text = tiny_report
+    assert "tiny size" in text   # the report says what size produced it
+    for heading in SECTIONS:
+        rows = _table_rows(_section(text, heading))
+        assert rows, f"{heading}: no table"
+        for row in rows:
+            measured = [c for c in row[1:] if c not in ("-",)]
+            assert any(re.search(r"\d", c) for c in measured), (heading, row)
+    # Measured cells of the accuracy tables: an error, an accuracy and a seed count each.
+    for heading in ("## Table 3", "## Table 4"):
+        for row in _table_rows(_section(text, heading)):
+            for cell in row[2::2]:
+                assert re.fullmatch(r"-?\d+\.\d+° \(-?\d+\.\d%\)( \[-?\d+\.\d, -?\d+\.\d\])? n=\d+", cell), cell
+    body = text.replace("none of", "")  # 'none of N converged' is a measured statement
+    hits = [m.group(0) for m in PLACEHOLDERS.finditer(body) if m.group(0).lower() != "none"]
+    assert not hits, hits
+    assert "## Where our measurements disagree with the paper" in text
+
+
+def test_report_pngs_open_and_raw_results_are_complete(tiny_report):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.image as mpimg
+    import pandas as pd
+    out, text = tiny_report
+    for name in ("fig6.png", "convergence.png", "iterations_to_convergence.png", "resets.png", "robustness.png"):
+        image = mpimg.imread(os.path.join(out, name))
+        assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100, name
+        assert f"]({name})" in text
+    table = pd.read_parquet(os.path.join(out, "results.parquet"))
+    cfg = reproduce.preset("tiny")
+    n_fig6 = len(reproduce.fig6_cells(cfg)) * 3 * cfg.seeds
+    assert (table[table["method"] == "PD"]["experiment"] == "fig6").sum() == n_fig6
+    netaif = table[table["method"] == "NetAIF"]
+    assert (netaif["experiment"] == "fig6").sum() == n_fig6
+    assert set(netaif["test"][netaif["experiment"] != "fig6"]) == set(reproduce.TESTS)
+    assert np.isfinite(table["final_error_deg"]).all()
+    with open(os.path.join(out, "config.json")) as f:
+        resolved = json.load(f)
+    assert reproduce.ReproduceConfig.from_dict(resolved["reproduce"]) == cfg
+    assert resolved["netaif_batch_run"]["env"]["filter"]["kind"] == "kalman+lowpass"
+
+
+def test_reproduce_config_errors_name_field_value_and_rule(capsys, tmp_path):
+    from netaif_jax.cli import main
+    with pytest.raises(ConfigError, match="'size' = 'huge'.*'full', 'quick', 'tiny'"):
+        reproduce.preset("huge")
+    with pytest.raises(ConfigError, match="'deviations'.*0.75"):
+        reproduce.preset("tiny", deviations=(0.0, 0.5))
+    with pytest.raises(ConfigError, match="'location_noise_m'.*strictly increasing"):
+        reproduce.preset("tiny", location_noise_m=(0.05, 0.01))
+    code = main(["reproduce", "--size", "tiny", "--baselines", "no/such/run", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert code == 2 and "'baselines' = 'no/such/run'" in err and "summary.json" in err
+    assert not os.path.exists(tmp_path / "r")  # refused before anything ran or was written
+
+
+def test_per_env_case_and_deviation_match_the_config_path():
+    import envs
+    from envs.valve import randomization
+    from envs.valve.config import CASES
+    env = envs.make("valve", shape="mixed")
+    keys = jax.random.split(jax.random.PRNGKey(3), 6)
+    for case, d in (("A", 0.75), ("B", 0.5), ("C", 0.9)):
+        by_config, _ = randomization.randomize(env.sys, keys, env.config.replace(case=case, deviation=d))
+        per_env, _ = randomization.randomize(env.sys, keys, env.config, case_ids=np.full(6, CASES.index(case)),
+                                             deviations=np.full(6, d))
+        a = randomization.property_values(env, by_config)
+        b = randomization.property_values(env, per_env)
+        for name in a:
+            np.testing.assert_allclose(a[name], b[name], rtol=1e-6, err_msg=f"{case} {name}")
