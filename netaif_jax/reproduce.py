@@ -118,12 +118,12 @@ def preset(size: str, **overrides) -> ReproduceConfig:
     tiny: the test's size (a few CPU minutes, numbers meaningless)."""
     check_choice("size", size, SIZES)
     if size == "quick":
-        base = dict(iterations=1000, seeds=2, robustness_shapes=SHAPES, deviations=(0.0, 0.5, 0.75, 1.0),
-                    points_per_round=1, location_circle_m=_grid(0.005, 0.2, 7),
-                    orientation_circle_deg=_grid(1.0, 60.0, 7), location_walk_m_s=_grid(0.005, 0.8, 7),
-                    orientation_walk_deg_s=_grid(0.5, 80.0, 7), location_noise_m=_grid(0.0005, 0.3, 7),
-                    orientation_noise_deg=_grid(0.1, 60.0, 7), deploy_steps=1000, deploy_repeats=2)
-        base["seeds"] = 2
+        # Sized for 2 CPU cores at a few hundred env-iterations/s: ~120-env batches, 2 rounds.
+        base = dict(iterations=600, seeds=2, robustness_shapes=SHAPES, deviations=(0.0, 0.5, 0.75, 1.0),
+                    points_per_round=1, location_circle_m=_grid(0.005, 0.2, 3),
+                    orientation_circle_deg=_grid(1.0, 60.0, 3), location_walk_m_s=_grid(0.005, 0.8, 3),
+                    orientation_walk_deg_s=_grid(0.5, 80.0, 3), location_noise_m=_grid(0.0005, 0.3, 3),
+                    orientation_noise_deg=_grid(0.1, 60.0, 3), deploy_steps=1000, deploy_repeats=2)
     elif size == "tiny":
         base = dict(iterations=40, seeds=1, robustness_shapes=("square",), deviations=(0.0, 0.75),
                     points_per_round=1, chunk=20, trace_every=10, location_circle_m=(0.01, 0.1),
