@@ -118,8 +118,9 @@ def preset(size: str, **overrides) -> ReproduceConfig:
     tiny: the test's size (a few CPU minutes, numbers meaningless)."""
     check_choice("size", size, SIZES)
     if size == "quick":
-        # Sized for 2 CPU cores at a few hundred env-iterations/s: ~120-env batches, 2 rounds.
-        base = dict(iterations=600, seeds=2, robustness_shapes=SHAPES, deviations=(0.0, 0.5, 0.75, 1.0),
+        # Sized for 2 shared CPU cores at ~100 env-iterations/s (measured): 80-env batches, 2 rounds
+        # (~110k env-iterations), robustness on the circle, the paper's hardest shape.
+        base = dict(iterations=500, seeds=2, robustness_shapes=("circle",), deviations=(0.0, 0.5, 0.75, 1.0),
                     points_per_round=1, location_circle_m=_grid(0.005, 0.2, 3),
                     orientation_circle_deg=_grid(1.0, 60.0, 3), location_walk_m_s=_grid(0.005, 0.8, 3),
                     orientation_walk_deg_s=_grid(0.5, 80.0, 3), location_noise_m=_grid(0.0005, 0.3, 3),
