@@ -29,8 +29,17 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
     env = env if env is not None else envs.make("valve", env_config)
     model_key, reset_key, policy_key = jax.random.split(key, 3)
     models, in_axes = env.randomize(jax.random.split(model_key, n_envs))
+    # The randomized (batched) model fields are arguments, the rest constants: every case and
+    # deviation then shares one program (a persistent-cache hit), and MJX keeps its constant
+    # folding of the static fields (tracing the whole model is ~3x slower on the CPU).
+    leaves, treedef = jax.tree_util.tree_flatten(models)
+    batched_ids = [i for i, axis in enumerate(treedef.flatten_up_to(in_axes)) if axis == 0]
 
-    def run(reset_keys, policy_keys):
+    def run(batched_leaves, reset_keys, policy_keys):
+        full = list(leaves)
+        for i, leaf in zip(batched_ids, batched_leaves):
+            full[i] = leaf
+        models = jax.tree_util.tree_unflatten(treedef, full)
         state = jax.vmap(env.reset_with, in_axes=(in_axes, 0))(models, reset_keys)
         policy_state = jax.vmap(init_policy_state)(policy_keys)
 
@@ -46,7 +55,8 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
         (state, _, last_outside), _ = jax.lax.scan(body, carry, jnp.arange(iterations))
         return state.info, last_outside
 
-    args = (jax.random.split(reset_key, n_envs), jax.random.split(policy_key, n_envs))
+    args = ([leaves[i] for i in batched_ids], jax.random.split(reset_key, n_envs),
+            jax.random.split(policy_key, n_envs))
     start = time.perf_counter()
     compiled = jax.jit(run).lower(*args).compile()
     compile_s = time.perf_counter() - start

@@ -335,8 +335,8 @@ def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunCon
         info = {"method": "pd", "summary": {"kp": pd_config.kp, "kd": pd_config.kd, "training_iterations": 0,
                                              "model_bytes": 8}}
     else:
-        from baselines import rl
-        policy, init_state, summary = rl.load_policy(run_dir, env)
+        from baselines import models
+        policy, init_state, summary = models.load_policy(run_dir, env)
         info = {"method": summary.get("method", os.path.basename(run_dir.rstrip("/"))), "summary": summary,
                 "run_dir": run_dir}
     key = jax.random.PRNGKey(cfg.seed + 17)

@@ -1,7 +1,8 @@
 """Baselines on the real valve env: the brax shim, the PD floor, and a tiny real PPO run.
 
 CPU-sized: PPO trains 2,000 env steps on 4 envs (brax's real trainer, ~3 min to compile
-on 2 cores) and is evaluated by the same harness as every other method.
+on 2 cores) through `netaif baseline`, and is evaluated by the same harness as every other
+method. The SAC family is in test_baselines_sac.py.
 """
 
 from __future__ import annotations
@@ -38,22 +39,40 @@ def test_pd_turns_every_grasped_valve_to_within_one_degree():
     assert summary["accuracy_pct"] > 97.0 and set(summary["per_shape"]) == set(SHAPES)
 
 
-def test_ppo_trains_and_evaluates_through_the_shared_harness():
-    from baselines import rl
+def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness(tmp_path, capsys):
+    """`netaif baseline ppo` on a tiny batch: brax's real trainer, the policy checkpoint,
+    the shared harness under the training case and two others, and the FLOP estimate; then
+    the checkpoint reloads into a policy that reproduces the summary's errors exactly."""
+    import json
+    from baselines import models
+    from netaif_jax import cli
+    out = tmp_path / "ppo"
+    code = cli.main(["baseline", "ppo", "--shape", "mixed", "--case", "A", "--deviation", "0.75",
+                     "--timesteps", "2000", "--envs", "4", "--episode-length", "50",
+                     "--set", "unroll_length=5", "--set", "batch_size=4", "--set", "num_minibatches=2",
+                     "--set", "num_updates_per_batch=1", "--set", "num_evals=2", "--set", "num_eval_envs=4",
+                     "--eval-envs", "3", "--eval-iterations", "20", "--eval-cases", "B", "C",
+                     "--out", str(out)])
+    assert code == 0
+    steps = [int(line.split("steps")[1].split()[0].replace(",", ""))
+             for line in capsys.readouterr().err.splitlines() if line.startswith("[ppo] steps")]
+    assert steps and steps[-1] >= 2000                 # it really stepped the env that far
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["training_iterations"] == 2000 and summary["model_bytes"] > 10_000
+    assert 0 < summary["training_tflops"] < 0.1        # 2,000 steps, ~100 small updates: GFLOPs, not TFLOPs
+    assert set(summary["per_case"]) == {"B", "C"} and set(summary["per_shape"]) == set(SHAPES)
+    assert all(np.isfinite(block["accuracy_pct"]) for block in summary["per_case"].values())
+    assert summary["per_case"]["B"]["final_error_deg"]["median"] != summary["final_error_deg"]["median"]
+
     config = ValveConfig(shape="mixed", case="A", deviation=0.75)
     env = envs.make("valve", config)
-    seen = []
-    make_policy, params, hyper, _ = rl.train(
-        "ppo", env, seed=0, progress=lambda step, metrics: seen.append((step, dict(metrics))),
-        overrides=dict(num_timesteps=2000, num_envs=4, episode_length=50, unroll_length=5, batch_size=4,
-                       num_minibatches=2, num_updates_per_batch=1, num_evals=2, num_eval_envs=4))
-    assert seen[-1][0] >= 2000                        # it really stepped the env that far
-    assert np.isfinite(seen[-1][1]["eval/episode_reward"])
-    assert rl.param_bytes(params) > 10_000 and hyper["num_envs"] == 4
-    result = evaluate.evaluate(config, rl.policy_for_evaluation(make_policy, params), lambda key: key,
-                               n_envs=3, iterations=20, key=jax.random.PRNGKey(1), tolerance_deg=0.5, env=env)
-    assert result["final_error_deg"].shape == (3,) and np.isfinite(result["final_error_deg"]).all()
+    policy, init_state, loaded = models.load_policy(str(out), env)
+    assert loaded["method"] == "ppo"
+    result = evaluate.evaluate(config, policy, init_state, n_envs=3, iterations=20,
+                               key=jax.random.PRNGKey(1), tolerance_deg=0.5, env=env)  # the CLI's key: seed + 1
     assert sorted(result["shape_id"].tolist()) == [0, 1, 2]
+    reloaded = evaluate.summary(result, config.target_deg)
+    assert reloaded["final_error_deg"] == summary["final_error_deg"]
 
 
 def test_policy_checkpoint_round_trip_is_bit_exact(tmp_path):

@@ -1,0 +1,56 @@
+"""The SAC family on the real valve env: sac, sac-noise, sac-her and sac-her-noise each
+train a few thousand env steps on 4 envs with brax's real trainer, then go through the
+shared evaluation harness; plus the training FLOP estimate and policy reload.
+
+Kept in its own file so pytest-xdist runs it beside the other baseline tests. The four
+variants share most compiled programs through the persistent cache (same env, same
+networks); each variant's own training step is one more compile.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+import envs
+from baselines import evaluate, models, rl
+from envs.valve.config import ValveConfig
+
+CONFIG = ValveConfig(shape="mixed", case="A", deviation=0.75)
+TINY_SAC = dict(num_timesteps=2048, num_envs=4, episode_length=50, batch_size=32, grad_updates_per_step=1,
+                min_replay_size=256, max_replay_size=4096, num_evals=2, num_eval_envs=4)
+
+
+@pytest.fixture(scope="module")
+def env():
+    return envs.make("valve", CONFIG)
+
+
+@pytest.mark.parametrize("method", ["sac", "sac-noise", "sac-her", "sac-her-noise"])
+def test_sac_family_trains_and_evaluates_through_the_shared_harness(env, method):
+    seen = []
+    make_policy, params, hyper, wall_s = rl.train(
+        method, env, seed=0, overrides=TINY_SAC, progress=lambda step, metrics: seen.append((step, dict(metrics))))
+    assert seen[-1][0] >= 2000                                   # it really stepped the env that far
+    assert np.isfinite(seen[-1][1]["eval/episode_reward"])
+    assert ("ou_noise" in hyper) == method.endswith("noise")
+    assert ("her_probability" in hyper) == ("her" in method)
+    assert rl.param_bytes(params) > 10_000 and wall_s > 0
+    result = evaluate.evaluate(CONFIG, rl.policy_for_evaluation(make_policy, params), lambda key: key,
+                               n_envs=3, iterations=20, key=jax.random.PRNGKey(1), tolerance_deg=0.5, env=env)
+    assert result["final_error_deg"].shape == (3,) and np.isfinite(result["final_error_deg"]).all()
+    assert sorted(result["shape_id"].tolist()) == [0, 1, 2]
+
+
+@pytest.mark.parametrize("method, defaults", [("ppo", rl.PPO_DEFAULTS), ("sac", rl.SAC_DEFAULTS)])
+def test_training_flop_estimate_counts_inference_and_updates(method, defaults):
+    obs, act = 36, 7
+    one = models.training_flops(method, defaults, obs, act)
+    double = models.training_flops(method, {**defaults, "num_timesteps": 2 * defaults["num_timesteps"]}, obs, act)
+    assert one["updates"] > 0 and one["per_env_step_flops"] > 2 * 36 * 32  # at least the first layer
+    # A gradient step costs more than the forward passes of its minibatch through the policy.
+    samples = defaults["batch_size"] * (defaults.get("unroll_length", 1))
+    assert one["per_update_flops"] > 2 * samples * one["per_env_step_flops"]
+    assert double["total_flops"] == pytest.approx(2 * one["total_flops"], rel=0.01)
+    assert one["tflops"] == pytest.approx(one["total_flops"] / 1e12)
