@@ -35,7 +35,13 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
     leaves, treedef = jax.tree_util.tree_flatten(models)
     batched_ids = [i for i, axis in enumerate(treedef.flatten_up_to(in_axes)) if axis == 0]
 
-    def run(batched_leaves, reset_keys, policy_keys):
+    # A policy given as a jax.tree_util.Partial (as rl.policy_for_evaluation makes it) is an
+    # argument too, so its parameters are inputs, not constants: policies of the same network
+    # shape (the SAC variants, say) share one compiled program.
+    policy_argument = policy if isinstance(policy, jax.tree_util.Partial) else None
+
+    def run(policy_argument, batched_leaves, reset_keys, policy_keys):
+        act = policy if policy_argument is None else policy_argument
         full = list(leaves)
         for i, leaf in zip(batched_ids, batched_leaves):
             full[i] = leaf
@@ -45,7 +51,7 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
 
         def body(carry, iteration):
             state, policy_state, last_outside = carry
-            action, policy_state = jax.vmap(policy, in_axes=(in_axes, 0, 0))(models, state, policy_state)
+            action, policy_state = jax.vmap(act, in_axes=(in_axes, 0, 0))(models, state, policy_state)
             state = jax.vmap(env.step_with, in_axes=(in_axes, 0, 0))(models, state, action)
             error_deg = jnp.abs(state.info["angle_error_deg"])
             last_outside = metrics.update_last_outside(last_outside, error_deg, iteration + 1, tolerance_deg)
@@ -55,7 +61,7 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
         (state, _, last_outside), _ = jax.lax.scan(body, carry, jnp.arange(iterations))
         return state.info, last_outside
 
-    args = ([leaves[i] for i in batched_ids], jax.random.split(reset_key, n_envs),
+    args = (policy_argument, [leaves[i] for i in batched_ids], jax.random.split(reset_key, n_envs),
             jax.random.split(policy_key, n_envs))
     start = time.perf_counter()
     compiled = jax.jit(run).lower(*args).compile()

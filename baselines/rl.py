@@ -128,14 +128,16 @@ def _wrap_with_ou_noise(ou: noise.OUConfig):
 
 
 def policy_for_evaluation(make_policy: Callable, params, deterministic: bool = True):
-    """Wraps a brax inference function as the harness's per-env `policy(model, state, key)`."""
-    inference = make_policy(params, deterministic=deterministic)
+    """Wraps a brax inference function as the harness's per-env `policy(model, state, key)`.
 
-    def policy(model, env_state, key):
+    A jax.tree_util.Partial over `params`: the harness passes it to its compiled program as
+    an argument, so the parameters are inputs (policies of one network shape share a program).
+    """
+    def policy(params, model, env_state, key):
         key, sample_key = jax.random.split(key)
-        action, _ = inference(env_state.obs, sample_key)
+        action, _ = make_policy(params, deterministic=deterministic)(env_state.obs, sample_key)
         return action, key
-    return policy
+    return jax.tree_util.Partial(policy, params)
 
 
 def param_bytes(params) -> int:
