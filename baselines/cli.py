@@ -73,15 +73,32 @@ def cmd_baseline(args) -> int:
         policy = rl.policy_for_evaluation(make_policy, params)
         init_state = lambda key: key
 
-    result = evaluate.evaluate(env_config, policy, init_state, args.eval_envs, args.eval_iterations,
-                               jax.random.PRNGKey(args.seed + 1), args.tolerance_deg, env=env)
     eval_deviation = args.deviation if args.eval_deviation is None else args.eval_deviation
+    flops = None
+    if args.method != "pd":
+        from baselines import models
+        flops = models.training_flops(args.method, hyper, env.observation_size, env.action_size)
     summary = {"method": args.method, "config": {"env": env_config.to_dict(), "hyperparameters": hyper,
                                                   "seed": args.seed, "eval_envs": args.eval_envs,
                                                   "eval_iterations": args.eval_iterations,
                                                   "eval_cases": args.eval_cases, "eval_deviation": eval_deviation,
-                                                  "tolerance_deg": args.tolerance_deg}}
+                                                  "tolerance_deg": args.tolerance_deg},
+               "training_iterations": training_iterations,
+               "training_curve": curve,
+               # brax times each epoch after it ran; the first epoch includes compilation.
+               "training_env_steps_per_s": curve[-1]["training_env_steps_per_s"] if len(curve) > 1 else None,
+               "training_tflops": None if flops is None else flops["tflops"],
+               "training_flops_estimate": flops,
+               "model_bytes": model_bytes,
+               "training_wall_s": wall_train,
+               "device": jax.devices()[0].device_kind,
+               "evaluated": False}
+    _write_summary(args.out, summary)  # the trained policy is usable even if evaluation is cut short
+
+    result = evaluate.evaluate(env_config, policy, init_state, args.eval_envs, args.eval_iterations,
+                               jax.random.PRNGKey(args.seed + 1), args.tolerance_deg, env=env)
     summary.update(evaluate.summary(result, env_config.target_deg))
+    summary.update(wall_s=result["wall_s"], compile_s=result["compile_s"])
     # The same policy under other randomization cases (paper Table 3): same envs count, key
     # and budget; each case's models are values of the same compiled program's inputs.
     summary["per_case"] = {}
@@ -91,24 +108,8 @@ def cmd_baseline(args) -> int:
                                         jax.random.PRNGKey(args.seed + 1), args.tolerance_deg,
                                         env=envs.make("valve", case_config))
         summary["per_case"][case] = evaluate.summary(case_result, case_config.target_deg)
-    flops = None
-    if args.method != "pd":
-        from baselines import models
-        flops = models.training_flops(args.method, hyper, env.observation_size, env.action_size)
-    summary.update({
-        "training_iterations": training_iterations,
-        "training_curve": curve,
-        # brax times each epoch after it ran; the first epoch includes compilation.
-        "training_env_steps_per_s": curve[-1]["training_env_steps_per_s"] if len(curve) > 1 else None,
-        "training_tflops": None if flops is None else flops["tflops"],
-        "training_flops_estimate": flops,
-        "model_bytes": model_bytes,
-        "training_wall_s": wall_train,
-        "wall_s": result["wall_s"], "compile_s": result["compile_s"],
-        "device": jax.devices()[0].device_kind,
-    })
-    with open(os.path.join(args.out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2, sort_keys=True, default=str)
+    summary["evaluated"] = True
+    _write_summary(args.out, summary)
     from netaif_jax.cli_run import format_rows
     print(format_rows(summary))
     for case, block in summary["per_case"].items():
@@ -119,6 +120,14 @@ def cmd_baseline(args) -> int:
         print(f"training: {training_iterations:,} env steps, {flops['tflops']:.3g} TFLOPs (XLA estimate, "
               f"learner only), {model_bytes:,} model bytes, {wall_train:.0f} s")
     return 0
+
+
+def _write_summary(out: str, summary: dict) -> None:
+    """summary.json, replaced atomically (a reader never sees half a file)."""
+    path = os.path.join(out, "summary.json")
+    with open(path + ".tmp", "w") as f:
+        json.dump(summary, f, indent=2, sort_keys=True, default=str)
+    os.replace(path + ".tmp", path)
 
 
 def add_commands(sub) -> None:
