@@ -217,10 +217,13 @@ class Network:
     def _draw(self, reset: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         n = len(reset)
         if self.distribution == "uniform":
-            values = (self.rng.random(n, np.float32) * np.float32(2.0) - np.float32(1.0)) * self.weight_scale
-            return values, self.positions[reset]
+            values = self.rng.random(n, np.float32)
+            values *= np.float32(2.0)
+            values -= np.float32(1.0)
+            values *= self.weight_scale  # the same float32 operations, in place
+            return values, None  # None: positions stay (only the uniselector steps them)
         if self.distribution == "gaussian":
-            return self.rng.standard_normal(n, np.float32) * self.weight_scale, self.positions[reset]
+            return self.rng.standard_normal(n, np.float32) * self.weight_scale, None
         positions = (self.positions[reset] + 1) % self.uniselector_positions
         return self.table[positions], positions
 
@@ -235,8 +238,8 @@ class Network:
         source = self._source
         source[:self.n_inputs] = inputs
         source[self.n_inputs:] = hidden_prev
-        carried = source.take(self.src)
-        carried *= w
+        taken = source.take(self.src)  # each edge's source signal [E]
+        carried = taken * w
         if self.signal_rule == "carried":
             signal = np.abs(carried, out=self._signal)
         elif self.signal_rule == "presynaptic":
@@ -246,29 +249,32 @@ class Network:
         reset = np.greater(signal, self.threshold, out=self._reset)
         if self.test_interval:
             reset &= self.refractory == 0
-        if self.essential_test != "none":
+        if self.essential_test != "none" and self.iteration > 0 and self.iteration % self.essential_interval == 0:
             reset |= self._essential(inputs)
-        idx = np.flatnonzero(reset)
+        idx = reset.nonzero()[0]
         if idx.size:
             if candidates is None:
                 values, positions = self._draw(idx)
             else:
                 values, positions = candidates[0][idx], candidates[1][idx]
-            w = w.copy()
-            w[idx] = values
-            self.positions[idx] = positions
-            carried[idx] = source[self.src[idx]] * w[idx]
-        if self.test_interval:
-            self.refractory = np.where(reset, self.test_interval, np.maximum(self.refractory - 1, 0)).astype(np.int32)
+            w[idx] = values  # in place: self.weights is this network's own copy
+            if positions is not None:
+                self.positions[idx] = positions
+            np.multiply(taken, w, out=carried)
+        if self.test_interval:  # the per-edge refractory clock, in place (int32 throughout)
+            clock = self.refractory
+            clock -= 1
+            np.maximum(clock, 0, out=clock)
+            clock[idx] = self.test_interval
         k = self.n_into_hidden
         hidden = np.bincount(self.dst_of_hidden_edges, carried[:k], self.n_hidden).astype(np.float32)
-        if self.hidden_clip > 0:
-            np.clip(hidden, -self.hidden_clip, self.hidden_clip, out=hidden)
-        output = np.bincount(self.dst_of_output_edges, hidden[self.src_of_output_edges] * w[k:],
+        if self.hidden_clip > 0:  # np.clip's Python wrapper costs more than these two ufuncs
+            np.minimum(np.maximum(hidden, -self.hidden_clip, out=hidden), self.hidden_clip, out=hidden)
+        output = np.bincount(self.dst_of_output_edges, hidden.take(self.src_of_output_edges) * w[k:],
                              self.n_outputs).astype(np.float32)
         command = self.output_gain * output
         if self.output_mapping == "clip":
-            command = np.clip(command, -1.0, 1.0)
+            np.minimum(np.maximum(command, -1.0, out=command), 1.0, out=command)
         elif self.output_mapping == "tanh":
             command = np.tanh(command)
         self.weights, self.hidden, self.output = w, hidden, output
@@ -278,10 +284,9 @@ class Network:
         return command
 
     def _essential(self, inputs: np.ndarray) -> np.ndarray:
-        """Edges Ashby's essential-variable test redraws now (see network._essential_redraw)."""
+        """Edges Ashby's essential-variable test redraws at this (test) iteration
+        (see network._essential_redraw); step calls it every essential_interval iterations."""
         none = np.zeros(self.n_edges, bool)
-        if not (self.iteration > 0 and self.iteration % self.essential_interval == 0):
-            return none
         magnitude = np.abs(inputs)
         keep = np.float32(1.0) - self.essential_shrink
         reference = self.reference
@@ -449,7 +454,7 @@ class Controller:
     def _track(self, command: np.ndarray) -> None:
         # The gripper error needs the commanded opening, which the observation lacks:
         # integrate our own commands the way the robot does (clip to [-1, 1], then the range).
-        delta = self.finger_delta_m * float(np.clip(command[6], -1.0, 1.0))
+        delta = self.finger_delta_m * min(max(float(command[6]), -1.0), 1.0)
         self.finger_target_m = min(max(self.finger_target_m + delta, self.finger_low), self.finger_high)
 
     def run(self, sense: Callable[[], np.ndarray], act: Callable[[np.ndarray], None], steps: int,
