@@ -25,7 +25,7 @@ def run_config_from_args(args):
     changes = {}
     for flag, field in (("task", "env.task"), ("case", "env.case"), ("deviation", "env.deviation"),
                         ("target_deg", "env.target_deg"), ("envs", "envs"), ("iterations", "iterations"),
-                        ("seed", "seed"), ("chunk", "chunk")):
+                        ("seed", "seed"), ("chunk", "chunk"), ("devices", "devices")):
         value = getattr(args, flag)
         if value is not None:
             changes[field] = value
@@ -58,7 +58,10 @@ def cmd_run(args) -> int:
     run = run_config_from_args(args)
     _check_checkpoint_every(args, run)
     from netaif_jax import runtime
-    runtime.configure()
+    runtime.configure(exact=args.exact or None)
+    process_id = 0
+    if args.distributed:
+        process_id, _ = runtime.initialize_distributed()
     import jax
     import numpy as np
     import pandas as pd
@@ -67,13 +70,16 @@ def cmd_run(args) -> int:
     from netaif_jax import metrics, rollout
 
     experiment = rollout.Experiment(run)  # validates topology and devices before compiling
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "config.json"), "w") as f:
-        f.write(run.to_json())
+    writes = process_id == 0  # under jax.distributed every process computes, process 0 writes
+    if writes:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "config.json"), "w") as f:
+            f.write(run.to_json())
     print(f"netaif run: {run.envs} envs x {run.iterations} iterations, shape={run.env.shape}, "
-          f"task={run.env.task}, case={run.env.case} (compiling...)", file=sys.stderr)
+          f"task={run.env.task}, case={run.env.case}, {experiment.n_devices} device(s)"
+          f"{' (exact CPU mode)' if runtime.is_exact() else ''} (compiling...)", file=sys.stderr)
     progress = tqdm(total=run.iterations, desc="iterations", unit="it", file=sys.stderr,
-                    disable=args.quiet)
+                    disable=args.quiet or not writes)
     start, on_chunk = None, None
     checkpoint_dir = os.path.join(args.out, "checkpoints")
     if args.resume or args.checkpoint_every:
@@ -121,7 +127,12 @@ def cmd_run(args) -> int:
     summary["env_steps_per_s"] = run.envs * (run.iterations - resumed_from) / max(result["wall_s"], 1e-9)
     summary["physics_steps_per_s"] = summary["env_steps_per_s"] * run.env.scene.n_substeps
     summary["device"] = jax.devices()[0].device_kind
+    summary["devices"] = experiment.n_devices
+    summary["processes"] = jax.process_count()
+    summary["exact_cpu_mode"] = runtime.is_exact()
     summary["jax_version"] = jax.__version__
+    if not writes:
+        return 0
     with open(os.path.join(args.out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2, sort_keys=True)
     per_env = pd.DataFrame({
@@ -176,6 +187,15 @@ def add_commands(sub) -> None:
     run.add_argument("--config", default=None, help="a RunConfig JSON (e.g. a sweep's best) to start from")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override any field, e.g. --set network.threshold=0.3")
+    run.add_argument("--devices", type=int, default=None,
+                     help="split the envs over this many devices (0: all, the default; every "
+                          "process's under --distributed)")
+    run.add_argument("--exact", action="store_true",
+                     help="exact CPU arithmetic (no FMA): a batch split over several CPU devices "
+                          "equals one device bit for bit; ~12%% slower on the CPU (also: NETAIF_JAX_EXACT=1)")
+    run.add_argument("--distributed", action="store_true",
+                     help="join a jax.distributed job (JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, "
+                          "JAX_PROCESS_ID, or Slurm); process 0 writes the outputs. See docs/distributed.md")
     run.add_argument("--out", default="runs/latest")
     run.add_argument("--json", action="store_true")
     run.add_argument("--quiet", action="store_true", help="no progress bar")

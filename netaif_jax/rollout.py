@@ -5,12 +5,18 @@ functions are `init(key) -> Carry` and `advance(carry, n) -> (Carry, ChunkOutput
 calls the compiled `advance` chunk by chunk for a progress bar, and `rollout(key)` runs the
 whole budget in one program. Both give bit-identical results: same ops, same keys.
 Python here only batches, compiles and reads results back.
+
+On several devices (`RunConfig.devices`, or every device of a `jax.distributed` job) the env
+axis is split into one block per device, and every block runs the single-device program
+(`DeviceBlocks`): on the CPU in exact mode (runtime.configure) that is bit for bit a
+single-device run of the whole batch.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any, NamedTuple, Optional
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, Callable, List, NamedTuple, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -69,14 +75,27 @@ def static_key(run: RunConfig) -> str:
 class Experiment:
     """The static half of a run: env, topology and compiled-program choices for a RunConfig."""
 
-    def __init__(self, run: RunConfig, env=None, per_env_params: bool = False):
+    def __init__(self, run: RunConfig, env=None, per_env_params: bool = False,
+                 devices: Optional[Sequence[Any]] = None):
         """per_env_params: every params field has a leading env axis (a sweep's batch of
-        configurations, see concat_trials); otherwise masks and numbers are shared."""
+        configurations, see concat_trials); otherwise masks and numbers are shared.
+        devices: the devices to split the envs over (default: the first run.devices of the
+        job's devices, all of them for 0; a sweep passes its process's local ones)."""
         self.run = run
         self.env = env if env is not None else envs.make("valve", run.env)
+        if jax.process_count() > 1 and not all(x.is_fully_addressable for x in jax.tree_util.tree_leaves(self.env.sys)):
+            # mjx.put_model(m) places the model on jax.devices()[0], which under jax.distributed
+            # belongs to process 0; every process needs its own copy (on its first device).
+            from envs.mjx_import import mjx
+            self.env.sys = mjx.put_model(self.env.mj_model, device=jax.local_devices()[0])
         channels = n_channels()
         validate_topology(run.network, channels, channels)
-        n_devices = run.devices or jax.local_device_count()
+        # Every device of the job: local ones, or all processes' under jax.distributed.
+        if run.devices > jax.device_count():
+            from envs.config_util import fail
+            fail("devices", run.devices, f"must be <= the {jax.device_count()} device(s) there are")
+        self.devices = list(devices) if devices is not None else jax.devices()[: run.devices or jax.device_count()]
+        n_devices = len(self.devices)
         validate_devices(run, n_devices)
         self.n_devices = n_devices
         self.topology = topology.build(run.network, channels, channels)
@@ -189,28 +208,37 @@ class Experiment:
         return self.advance(params, carry, self.run.iterations)
 
     # ----- compiled drivers ---------------------------------------------------------------
-    def sharding(self):
-        """NamedSharding of the env axis over the local devices (None on one device)."""
+    def blocks(self) -> Optional["DeviceBlocks"]:
+        """The env axis split over the run's devices (None on one device)."""
         if self.n_devices <= 1:
             return None
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
-        mesh = Mesh(np.array(jax.local_devices()[: self.n_devices]), ("envs",))
-        return NamedSharding(mesh, PartitionSpec("envs"))
+        return DeviceBlocks(self.run.envs, self.devices)
+
+    def sharding(self):
+        """NamedSharding of the env axis over the run's devices (None on one device)."""
+        blocks = self.blocks()
+        return None if blocks is None else blocks.sharding(0)
 
     def compile(self, key: jax.Array):
-        """Compiles init and the chunk program once. Returns (init_fn, advance_fn, compile_s)."""
+        """Compiles init and the chunk program once. Returns (init_fn, advance_fn, compile_s).
+
+        init_fn(key) -> (params, carry) on this process's first device; advance_fn(params,
+        carry) -> (carry, ChunkOutputs). On several devices, advance_fn takes and returns
+        env-sharded arrays (DeviceBlocks.place) and runs one single-device program per block.
+        """
         start = time.perf_counter()
         template = self.template()
         init_compiled = jax.jit(self.init).lower(key, template).compile()
         init_fn = lambda k: init_compiled(k, template)  # noqa: E731
         # Shapes only: the chunk program compiles without running init a second time.
         params, carry = jax.eval_shape(self.init, key, template)
-        sharding = self.sharding()
-        if sharding is not None:
-            carry = jax.tree_util.tree_map(
-                lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sharding), carry)
         chunk = min(self.run.chunk, self.run.iterations)
-        advance_fn = jax.jit(lambda p, c: self.advance(p, c, chunk)).lower(params, carry).compile()
+        blocks = self.blocks()
+        if blocks is None:
+            advance_fn = jax.jit(lambda p, c: self.advance(p, c, chunk)).lower(params, carry).compile()
+        else:
+            advance_fn = blocks.compile(lambda p, c: self.advance(p, c, chunk), (params, carry),
+                                        in_axes=(self.params_in_axes, 0), out_axes=(0, 1))
         return init_fn, advance_fn, time.perf_counter() - start
 
     def network_flops_per_iteration(self, params, carry: Carry) -> float:
@@ -244,38 +272,41 @@ def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] =
         done = 0
     else:
         params, carry, done = start
-    sharding = experiment.sharding()
-    if sharding is not None:
-        carry = jax.device_put(carry, sharding)
-    flops_total_per_iteration = _flops(advance_fn) / run.envs  # a scan body is counted once
+    blocks = experiment.blocks()
+    if blocks is not None:
+        params, carry = blocks.place((params, carry), (experiment.params_in_axes, 0))
+    to_host = np.asarray if blocks is None else blocks.to_host
+    # A scan body is counted once; on several devices each block's program counts its own envs.
+    flops_total_per_iteration = _flops(advance_fn) / (run.envs if blocks is None else blocks.block)
     traces, resets = [], []
     wall_start = time.perf_counter()
     while done < run.iterations:
         carry, outputs = advance_fn(params, carry)
         done += chunk
         if run.trace_every:
-            traces.append(np.asarray(outputs.error_deg[run.trace_every - 1::run.trace_every]))
-        resets.append(np.asarray(outputs.resets.sum(axis=0)))
+            traces.append(to_host(outputs.error_deg)[run.trace_every - 1::run.trace_every])
+        resets.append(to_host(outputs.resets).sum(axis=0))
         if progress is not None:
             progress.update(chunk)
-            progress.set_postfix(median_error_deg=f"{float(np.median(np.asarray(outputs.error_deg[-1]))):.3f}")
+            progress.set_postfix(median_error_deg=f"{float(np.median(to_host(outputs.error_deg)[-1])):.3f}")
         if on_chunk is not None:
             on_chunk(params, carry, done)
     jax.block_until_ready(carry)
     wall_s = time.perf_counter() - wall_start
     info = carry.env_state.info
-    final_error = np.abs(np.asarray(info["angle_error_deg"]))
+    final_error = np.abs(to_host(info["angle_error_deg"]))
     converged = final_error <= run.tolerance_deg
-    last_outside = np.asarray(carry.last_outside)
-    network_flops = experiment.network_flops_per_iteration(params, carry)
+    last_outside = to_host(carry.last_outside)
+    network_flops = experiment.network_flops_per_iteration(*jax.tree.map(
+        lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (params, carry)))
     return {
         "final_error_deg": final_error,
         "converged": converged,
         "iterations_to_convergence": np.where(converged, last_outside + 1, -1),
-        "resets_total": np.asarray(carry.net_state.resets_total),
+        "resets_total": to_host(carry.net_state.resets_total),
         "resets_per_chunk": np.stack(resets, axis=0) if resets else np.zeros((0, run.envs)),
-        "failed": np.asarray(info["failed"]) > 0,
-        "shape_id": np.asarray(info["shape_id"]),
+        "failed": to_host(info["failed"]) > 0,
+        "shape_id": to_host(info["shape_id"]),
         "error_trace_deg": np.concatenate(traces, axis=0) if traces else np.zeros((0, run.envs)),
         "wall_s": wall_s,
         "compile_s": compile_s,
@@ -285,3 +316,140 @@ def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] =
         "params": params,
         "carry": carry,
     }
+
+
+class DeviceBlocks:
+    """The env axis in one contiguous block per device; each block runs the single-device program.
+
+    Why not `jax.jit` over a NamedSharding (XLA's SPMD partitioner) or `jax.shard_map`: both
+    compile one partitioned module, and its per-device code is not the code of a single-device
+    program of the same block size. Measured on 4 forced CPU devices (jax 0.10.2, 8 envs): one
+    NetAIF iteration differs from one device in the first iteration under either (the
+    partitioned module is simplified and fused differently: e.g. 8,153 multiplies and no rsqrt
+    against 10,690 and 4 for two mjx.steps of the same 2-env block), while separate
+    single-device programs of 2 envs reproduce the 8-env program bit for bit over 20
+    iterations in exact mode. Envs never talk to each other, so no collective is lost.
+
+    devices: the global devices in mesh order (under jax.distributed, every process's);
+    this process runs the blocks of its own devices. Arrays between calls are global
+    jax.Arrays with NamedSharding over the env axis (replicated where an axis is None).
+    """
+
+    def __init__(self, n_envs: int, devices: Sequence[Any]):
+        from jax.sharding import Mesh
+        self.devices = list(devices)
+        self.mesh = Mesh(np.array(self.devices), ("envs",))
+        self.block = n_envs // len(self.devices)
+        self.local = [d for d in self.devices if d.process_index == jax.process_index()]
+        if not self.local:
+            from envs.config_util import fail
+            fail("devices", len(self.devices), f"must include this process's devices (process "
+                 f"{jax.process_index()} of {jax.process_count()}); use 0 (all) under jax.distributed")
+
+    def sharding(self, axis: Optional[int]):
+        """NamedSharding splitting `axis` over the devices (replicated for None)."""
+        from jax.sharding import NamedSharding, PartitionSpec
+        spec = () if axis is None else (None,) * axis + ("envs",)
+        return NamedSharding(self.mesh, PartitionSpec(*spec))
+
+    @staticmethod
+    def leaf_axes(axes, tree) -> list:
+        """`axes` (a prefix of `tree`: an int or None per subtree), one per leaf of `tree`."""
+        is_none = lambda x: x is None  # noqa: E731
+        return jax.tree_util.tree_leaves(jax.tree.broadcast(axes, tree, is_leaf=is_none), is_leaf=is_none)
+
+    def place(self, tree, axes):
+        """tree (host, single-device or already sharded arrays; the whole batch, the same on
+        every process) as global arrays split along `axes`."""
+        def put(x, axis):
+            sharding = self.sharding(axis)
+            if isinstance(x, jax.Array) and x.sharding == sharding:
+                return x
+            if jax.process_count() == 1:
+                return jax.device_put(x, sharding)
+            host = np.asarray(x)
+            return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+        leaves, treedef = jax.tree_util.tree_flatten(tree)
+        return treedef.unflatten([put(x, axis) for x, axis in zip(leaves, self.leaf_axes(axes, tree))])
+
+    def split(self, tree) -> List[Any]:
+        """Global arrays -> one tree per local device of that device's data (no copies)."""
+        leaves, treedef = jax.tree_util.tree_flatten(tree)
+        by_device = [{s.device: s.data for s in x.addressable_shards} for x in leaves]
+        return [treedef.unflatten([shards[d] for shards in by_device]) for d in self.local]
+
+    def join(self, trees: Sequence[Any], axes):
+        """One tree per local device (block outputs) -> global arrays split along `axes`."""
+        leaf_axes = self.leaf_axes(axes, trees[0])
+        per_device = [jax.tree_util.tree_leaves(t) for t in trees]
+        treedef = jax.tree_util.tree_structure(trees[0])
+        out = []
+        for i, axis in enumerate(leaf_axes):
+            pieces = [leaves[i] for leaves in per_device]
+            shape = list(pieces[0].shape)
+            if axis is not None:
+                shape[axis] *= len(self.devices)
+            out.append(jax.make_array_from_single_device_arrays(tuple(shape), self.sharding(axis), pieces))
+        return treedef.unflatten(out)
+
+    def compile(self, fn: Callable, args: tuple, in_axes: tuple, out_axes) -> Callable:
+        """fn (a single-device program over one block) compiled for every local device.
+
+        args: shapes (or arrays) of the whole batch; in_axes / out_axes: env axis per argument
+        / output subtree (None: replicated). Returns run(*global_args) -> global outputs, with
+        `.cost_analysis()` of one block's program. The first device compiles alone, so on a
+        GPU the others load it from the persistent cache (its key ignores the device there);
+        on the CPU the key names the device, so the rest compile in parallel threads.
+        """
+        def block_shape(x, axis):
+            shape = list(x.shape)
+            if axis is not None:
+                shape[axis] //= len(self.devices)
+            return shape
+
+        def lower(device):
+            from jax.sharding import SingleDeviceSharding
+            leaves, treedef = jax.tree_util.tree_flatten(args)
+            local = treedef.unflatten([
+                jax.ShapeDtypeStruct(block_shape(x, axis), x.dtype, sharding=SingleDeviceSharding(device))
+                for x, axis in zip(leaves, self.leaf_axes(in_axes, args))])
+            return jax.jit(fn).lower(*local).compile()
+
+        first = lower(self.local[0])
+        with ThreadPoolExecutor(max_workers=max(1, len(self.local) - 1)) as pool:
+            compiled = [first] + list(pool.map(lower, self.local[1:]))
+        _wait_for_all_processes("block programs compiled")
+
+        def run(*global_args):
+            per_device = self.split(global_args)
+            # Dispatch is asynchronous: the blocks run concurrently on their devices.
+            outputs = [program(*local) for program, local in zip(compiled, per_device)]
+            return self.join(outputs, out_axes)
+
+        run.cost_analysis = first.cost_analysis
+        return run
+
+    def to_host(self, x) -> np.ndarray:
+        """A global array as one numpy array of the whole batch (gathered across processes)."""
+        if x.is_fully_addressable:
+            return np.asarray(x)
+        from jax.experimental import multihost_utils
+        return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+
+
+_barriers = 0
+
+
+def _wait_for_all_processes(what: str, timeout_s: float = 1800.0) -> None:
+    """Under jax.distributed, blocks until every process got here (no-op in one process).
+
+    Gathers (process_allgather) use CPU collectives whose setup waits only 30 s for peers,
+    and one process may compile for minutes longer than another (persistent-cache hits
+    differ per device), so processes meet at the coordinator's barrier after compiling.
+    """
+    global _barriers
+    if jax.process_count() == 1:
+        return
+    from jax._src import distributed
+    _barriers += 1
+    distributed.global_state.client.wait_at_barrier(f"netaif:{_barriers}:{what}", int(timeout_s * 1000))

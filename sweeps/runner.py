@@ -133,18 +133,23 @@ class _Programs:
         self.envs_per_trial = representative.envs
         self.chunk = min(representative.chunk, representative.iterations)
         self.trial = rollout.Experiment(representative.replace(devices=1), env=env)
+        # Local devices only: under jax.distributed each process sweeps its own trials.
         self.batch = rollout.Experiment(representative.replace(envs=n_trials * representative.envs),
-                                        env=self.trial.env, per_env_params=True)
-        self.sharding = self.batch.sharding()
+                                        env=self.trial.env, per_env_params=True,
+                                        devices=jax.local_devices()[: representative.devices])
+        # Several devices: one block of the batch per device, each run by the single-device
+        # program (rollout.DeviceBlocks: bit for bit one device in exact CPU mode).
+        self.blocks = self.batch.blocks()
         self._counter = counter
         self._init = None
         self._advance = None
         self._jax = jax
 
     def _shard(self, tree):
-        if self.sharding is None:
+        """(params, carry) of a batch placed in device blocks (as is on one device)."""
+        if self.blocks is None:
             return tree
-        return self._jax.device_put(tree, self.sharding)
+        return self.blocks.place(tree, (self.batch.params_in_axes, 0))
 
     def init(self, keys, templates):
         jax = self._jax
@@ -156,16 +161,13 @@ class _Programs:
     def advance(self, params, carry):
         jax = self._jax
         if self._advance is None:
-            shapes = jax.eval_shape(lambda p, c: (p, c), params, carry)
-            if self.sharding is not None:
-                shapes = jax.tree_util.tree_map(
-                    lambda s: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=self.sharding), shapes)
-            # Outputs keep the env-axis sharding, so each chunk's carry feeds the next as is.
-            # XLA's SPMD partitioning of this program rounds differently from one device
-            # (see test_sweep_on_4_forced_host_devices...): per-device shard_map is the fix
-            # to finish.
-            fn = jax.jit(lambda p, c: self.batch.advance(p, c, self.chunk)[0], out_shardings=self.sharding)
-            self._advance = self._counter.compile(fn, *shapes)
+            shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (params, carry))
+            fn = lambda p, c: self.batch.advance(p, c, self.chunk)[0]  # noqa: E731
+            if self.blocks is None:
+                self._advance = self._counter.compile(jax.jit(fn), *shapes)
+            else:
+                self._advance = self._counter.compile_blocks(self.blocks, fn, shapes,
+                                                             (self.batch.params_in_axes, 0))
         return self._advance(params, carry)
 
 
@@ -185,6 +187,14 @@ class Evaluator:
     def compile(self, jitted, *args):
         start = time.perf_counter()
         compiled = jitted.lower(*args).compile()
+        self.compile_s += time.perf_counter() - start
+        self.compiles += 1
+        return compiled
+
+    def compile_blocks(self, blocks, fn, shapes, in_axes):
+        """One block program per device (counted once: the devices share one program)."""
+        start = time.perf_counter()
+        compiled = blocks.compile(fn, shapes, in_axes=in_axes, out_axes=0)
         self.compile_s += time.perf_counter() - start
         self.compiles += 1
         return compiled
@@ -229,7 +239,8 @@ class Evaluator:
         new = self.programs_for(programs.trial.run, size)
         take = lambda x: x[rows]  # noqa: E731
         params, carry = jax.tree_util.tree_map(take, (params, carry))
-        return new, new._shard(params), new._shard(carry)
+        params, carry = new._shard((params, carry))
+        return new, params, carry
 
 
 def per_env_results(programs: _Programs, carry, n_trials: int) -> Dict[str, np.ndarray]:
