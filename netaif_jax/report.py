@@ -152,7 +152,8 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
            "formula cannot give). Cells read `mean |error| (accuracy) [95% CI of the accuracy] n=seeds`; the CI is "
            "a Student-t interval on the mean error, absent where a cell has one seed.",
            "", "Methods: " + ", ".join(methods) + ". NetAIF uses "
-           + ("the configuration given by --netaif-config" if measured.get("netaif_config") else "the default options")
+           + (f"the options in `{measured['netaif_config']}` (--netaif-config)" if measured.get("netaif_config")
+              else "the default options")
            + "; PD is the proportional law on NetAIF's own control-law error (no training); RL rows come from "
              "`netaif baseline` run folders (`--baselines`).", ""]
     if "PPO" not in methods:

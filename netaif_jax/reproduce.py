@@ -489,6 +489,7 @@ def cmd_reproduce(args) -> int:
         json.dump(resolved, f, indent=2, sort_keys=True)
     from netaif_jax import report
     measured = run_all(cfg, base, args.baselines or [], args.out)
+    measured["netaif_config"] = args.netaif_config  # the report names where NetAIF's options came from
     with open(os.path.join(args.out, "config.json"), "w") as f:
         resolved["netaif_batch_run"] = measured["run_config"].to_dict()
         json.dump(resolved, f, indent=2, sort_keys=True)
