@@ -89,6 +89,7 @@ def test_policy_checkpoint_round_trip_is_bit_exact(tmp_path):
         checkpoint.restore_policy(str(tmp_path / "policy"), {"other": np.zeros(3, np.float32)})
 
 
+@pytest.mark.slow  # the full task's own program and 1,500 steps: ~2 CPU minutes
 def test_pd_on_the_full_task_reaches_grasps_and_turns_every_shape():
     """The full-task control law (reach -> descend -> grasp -> turn) is sound: PD finishes it."""
     config = ValveConfig(task="full", shape="mixed")

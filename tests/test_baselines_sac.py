@@ -27,7 +27,10 @@ def env():
     return envs.make("valve", CONFIG)
 
 
-@pytest.mark.parametrize("method", ["sac", "sac-noise", "sac-her", "sac-her-noise"])
+# CI trains sac and sac-her-noise (every mechanism: SAC, HER relabelling in the replay
+# buffer, the OU-noise wrapper); sac-her and sac-noise alone are the `slow` extended set.
+@pytest.mark.parametrize("method", ["sac", pytest.param("sac-noise", marks=pytest.mark.slow),
+                                    pytest.param("sac-her", marks=pytest.mark.slow), "sac-her-noise"])
 def test_sac_family_trains_and_evaluates_through_the_shared_harness(env, method):
     seen = []
     make_policy, params, hyper, wall_s = rl.train(

@@ -130,6 +130,7 @@ def test_halving_stops_the_worst_at_the_first_rung(crashed_and_resumed, tmp_path
     assert list(ranking["iterations_run"]) == [20, 20, 10, 10]
 
 
+@pytest.mark.slow  # CI covers sharded-vs-single bit for bit in test_distributed.py
 def test_sweep_on_4_forced_host_devices_matches_one_device(crashed_and_resumed, tmp_path):
     out = tmp_path / "four"
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
