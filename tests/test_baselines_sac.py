@@ -27,10 +27,12 @@ def env():
     return envs.make("valve", CONFIG)
 
 
-# CI trains sac and sac-her-noise (every mechanism: SAC, HER relabelling in the replay
-# buffer, the OU-noise wrapper); sac-her and sac-noise alone are the `slow` extended set.
-@pytest.mark.parametrize("method", ["sac", pytest.param("sac-noise", marks=pytest.mark.slow),
-                                    pytest.param("sac-her", marks=pytest.mark.slow), "sac-her-noise"])
+# CI trains sac and sac-her (sac-her shares sac's prefill and evaluation programs, so it
+# costs one more compile); the OU-noise variants build their own env wrapper, hence their
+# own programs, and are the `slow` extended set (the OU process itself is unit-tested in
+# test_her_noise.py).
+@pytest.mark.parametrize("method", ["sac", pytest.param("sac-noise", marks=pytest.mark.slow), "sac-her",
+                                    pytest.param("sac-her-noise", marks=pytest.mark.slow)])
 def test_sac_family_trains_and_evaluates_through_the_shared_harness(env, method):
     seen = []
     make_policy, params, hyper, wall_s = rl.train(

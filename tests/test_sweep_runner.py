@@ -130,25 +130,31 @@ def test_halving_stops_the_worst_at_the_first_rung(crashed_and_resumed, tmp_path
     assert list(ranking["iterations_run"]) == [20, 20, 10, 10]
 
 
-@pytest.mark.slow  # CI covers sharded-vs-single bit for bit in test_distributed.py
-def test_sweep_on_4_forced_host_devices_matches_one_device(crashed_and_resumed, tmp_path):
-    out = tmp_path / "four"
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
-    code = ("import sys; from netaif_jax import cli; sys.exit(cli.main(sys.argv[1:]))")
-    done = subprocess.run([sys.executable, "-c", code, "sweep", crashed_and_resumed["settings"].space_path,
-                           "--batch-trials", "4", "--devices", "4", "--quiet", "--json", "--out", str(out)],
+def _sweep_subprocess(space_path: str, out, devices: int) -> dict:
+    """`netaif sweep` in its own process on `devices` forced host devices, exact CPU mode."""
+    env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}",
+           "JAX_PLATFORMS": "cpu", "NETAIF_JAX_EXACT": "1"}
+    code = "import sys; from netaif_jax import cli; sys.exit(cli.main(sys.argv[1:]))"
+    done = subprocess.run([sys.executable, "-c", code, "sweep", space_path, "--batch-trials", "4",
+                           "--devices", str(devices), "--quiet", "--json", "--out", str(out)],
                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-3000:]
-    summary = json.loads(done.stdout)
-    assert summary["devices"] == 4 and summary["programs_compiled"] == 2
-    four = key_columns(pd.read_parquet(out / "results.parquet"))
-    one = key_columns(crashed_and_resumed["table"])
+    return json.loads(done.stdout)
+
+
+@pytest.mark.slow  # two sweep processes; CI checks sharded == single bit for bit in test_distributed.py
+def test_sweep_on_4_forced_host_devices_equals_one_device_bit_for_bit(crashed_and_resumed, tmp_path):
+    """Exact CPU mode (no FMA contraction) and one single-device program per device block:
+    the 4-device sweep's stored rows equal the 1-device sweep's, every metric, bit for bit."""
+    space_path = crashed_and_resumed["settings"].space_path
+    four_summary = _sweep_subprocess(space_path, tmp_path / "four", 4)
+    _sweep_subprocess(space_path, tmp_path / "one", 1)
+    assert four_summary["devices"] == 4 and four_summary["programs_compiled"] == 2
+    four, one = (key_columns(pd.read_parquet(tmp_path / name / "results.parquet")) for name in ("four", "one"))
     assert list(four["trial_id"]) == list(one["trial_id"]) and list(four["shape"]) == list(one["shape"])
-    # Known gap (issue 5): XLA's SPMD partitioning rounds differently from one device, and
-    # contact dynamics amplify it (~0.05 deg after 20 iterations here), so this is not yet bit
-    # for bit. The reset decisions are not affected at this horizon.
-    np.testing.assert_array_equal(four["resets_total_mean"], one["resets_total_mean"])
-    np.testing.assert_allclose(four["final_error_median_deg"], one["final_error_median_deg"], atol=0.5)
+    for column in ("final_error_median_deg", "resets_total_mean"):
+        np.testing.assert_array_equal(four[column], one[column])
+    assert set(four["trial_id"]) == {t.trial_id for t in crashed_and_resumed["trials"]}
 
 
 def test_bad_space_fails_before_compiling_naming_file_key_and_problem(tmp_path, capsys):
