@@ -83,11 +83,6 @@ class Experiment:
         job's devices, all of them for 0; a sweep passes its process's local ones)."""
         self.run = run
         self.env = env if env is not None else envs.make("valve", run.env)
-        if jax.process_count() > 1 and not all(x.is_fully_addressable for x in jax.tree_util.tree_leaves(self.env.sys)):
-            # mjx.put_model(m) places the model on jax.devices()[0], which under jax.distributed
-            # belongs to process 0; every process needs its own copy (on its first device).
-            from envs.mjx_import import mjx
-            self.env.sys = mjx.put_model(self.env.mj_model, device=jax.local_devices()[0])
         channels = n_channels()
         validate_topology(run.network, channels, channels)
         # Every device of the job: local ones, or all processes' under jax.distributed.

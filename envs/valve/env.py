@@ -83,7 +83,9 @@ class ValveEnv(Env):
         shape = SHAPES.index(config.shape) if config.shape in SHAPES else 0
         for i, geom in enumerate(self.index["handle_geoms"]):
             self.mj_model.geom_pos[geom, 2] = self._handle_z[i] + (i != shape) * scene.PARK_OFFSET_M
-        self.sys = mjx.put_model(self.mj_model)  # brax's randomization wrapper swaps this per env
+        # On this process's first device: under jax.distributed, jax.devices()[0] (put_model's
+        # default) belongs to process 0. brax's randomization wrapper swaps this per env.
+        self.sys = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
         self.grasp_qpos = scene.grasp_qpos(config)
         self.home_qpos = scene.home_qpos()
         self._ctrl_low = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 0])
