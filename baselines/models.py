@@ -88,9 +88,8 @@ def load_policy(run_dir: str, env) -> Tuple[Callable, Callable, Dict]:
 
 def _flops(fn, *args) -> float:
     """XLA's FLOP estimate of one call of `fn(*args)` (naive, pre-fusion; scans counted once)."""
-    cost = jax.jit(fn).lower(*args).compile().cost_analysis()
-    cost = cost[0] if isinstance(cost, (list, tuple)) else cost
-    return float(cost.get("flops", 0.0))
+    from netaif_jax.metrics import compiled_flops
+    return compiled_flops(jax.jit(fn).lower(*args).compile())
 
 
 def _transitions(observation_size: int, action_size: int, leading: Tuple[int, ...], distribution_size: int = 0):

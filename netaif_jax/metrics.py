@@ -73,3 +73,12 @@ def update_last_outside(last_outside, error_deg, iteration, tolerance_deg):
     """
     import jax.numpy as jnp
     return jnp.where(error_deg > tolerance_deg, iteration, last_outside)
+
+
+def compiled_flops(compiled) -> float:
+    """XLA's FLOP estimate of one call of a compiled program (naive, pre-fusion; a scan's body
+    is counted once, whatever its length)."""
+    analysis = compiled.cost_analysis()
+    if isinstance(analysis, (list, tuple)):
+        analysis = analysis[0] if analysis else {}
+    return float((analysis or {}).get("flops", 0.0))

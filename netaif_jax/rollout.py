@@ -241,14 +241,7 @@ class Experiment:
         errors = jnp.zeros((self.run.envs, n_channels()))
         step = jax.vmap(network.step, in_axes=(self.params_in_axes, 0, 0, None))
         compiled = jax.jit(lambda p, s, e: step(p, s, e, self.choices)).lower(params, carry.net_state, errors).compile()
-        return _flops(compiled) / self.run.envs
-
-
-def _flops(compiled) -> float:
-    analysis = compiled.cost_analysis()
-    if isinstance(analysis, (list, tuple)):
-        analysis = analysis[0] if analysis else {}
-    return float((analysis or {}).get("flops", 0.0))
+        return metrics.compiled_flops(compiled) / self.run.envs
 
 
 def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] = None,
@@ -272,7 +265,7 @@ def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] =
         params, carry = blocks.place((params, carry), (experiment.params_in_axes, 0))
     to_host = np.asarray if blocks is None else blocks.to_host
     # A scan body is counted once; on several devices each block's program counts its own envs.
-    flops_total_per_iteration = _flops(advance_fn) / (run.envs if blocks is None else blocks.block)
+    flops_total_per_iteration = metrics.compiled_flops(advance_fn) / (run.envs if blocks is None else blocks.block)
     traces, resets = [], []
     wall_start = time.perf_counter()
     while done < run.iterations:

@@ -42,7 +42,7 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     import jax
     import jax.numpy as jnp
     from envs.mjx_import import mjx
-    from netaif_jax import control_laws, rollout
+    from netaif_jax import control_laws, metrics, rollout
     from netaif_jax.config import RunConfig
 
     run = RunConfig().replace(**{"env.shape": shape, "env.case": case, "env.deviation": deviation,
@@ -105,7 +105,7 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
         result["law_over_env"] = result["law_physics_steps_per_s"] / result["env_physics_steps_per_s"]
         result["netaif_over_law"] = result["netaif_physics_steps_per_s"] / result["law_physics_steps_per_s"]
     result["netaif_over_bare"] = result["netaif_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
-    flops_total = rollout._flops(programs["netaif"][0]) / n_envs
+    flops_total = metrics.compiled_flops(programs["netaif"][0]) / n_envs
     result["flops_per_iteration"] = {
         "netaif_loop": flops_total,
         "network": experiment.network_flops_per_iteration(params, carry),
