@@ -241,33 +241,48 @@ def grid_experiment_class():
 class NetaifGrid:
     """Compiles the grid programs once for a batch size and runs batches of rows through them."""
 
-    def __init__(self, cfg: ReproduceConfig, base: RunConfig, batch_envs: int, log):
-        import jax
+    def __init__(self, cfg: ReproduceConfig, base: RunConfig, batch_envs: int, log, counters: Optional[dict] = None):
         self.cfg = cfg
         self.run = netaif_run_config(cfg, base, batch_envs)
         self.experiment = grid_experiment_class()(self.run)
         self.batch_envs = batch_envs
         self.log = log
+        self.chunk = min(self.run.chunk, self.run.iterations)
+        self._advance = None
+        # Totals over every process that worked on this reproduction (a resumed one included).
+        counters = counters or {}
+        self.compile_s = counters.get("compile_s", 0.0)
+        self.compiles = counters.get("compiles", 0)
+        self.flops_network_per_iteration = counters.get("flops_network_per_iteration")
+        self.env_iterations = counters.get("env_iterations", 0)
+        self.run_s = counters.get("run_s", 0.0)
+
+    def counters(self) -> dict:
+        return {"compile_s": self.compile_s, "compiles": self.compiles, "env_iterations": self.env_iterations,
+                "flops_network_per_iteration": self.flops_network_per_iteration, "run_s": self.run_s}
+
+    def _compile(self) -> None:
+        """Compiles init and the chunk program, on first use (a fully resumed run needs neither)."""
+        import jax
         start = time.perf_counter()
         key = jax.random.PRNGKey(0)
-        grid = grid_arrays(cfg, [(Cell("fig6", "default"), 0)], batch_envs)
+        grid = grid_arrays(self.cfg, [(Cell("fig6", "default"), 0)], self.batch_envs)
         template = self.experiment.template()
         init = jax.jit(self.experiment.init).lower(key, grid, template).compile()
         self._init = lambda k, g: init(k, g, template)  # noqa: E731
         params, carry = jax.eval_shape(self.experiment.init, key, grid, template)
-        self.chunk = min(self.run.chunk, self.run.iterations)
         self._advance = jax.jit(lambda p, c: self.experiment.advance(p, c, self.chunk)).lower(params, carry).compile()
-        self.compile_s = time.perf_counter() - start
-        self.compiles = 2
-        self.flops_network_per_iteration = None
-        self.env_iterations = 0
-        self.run_s = 0.0
-        log(f"NetAIF grid programs compiled for {batch_envs} envs in {self.compile_s:.0f} s")
+        elapsed = time.perf_counter() - start
+        self.compile_s += elapsed
+        self.compiles += 2
+        self.log(f"NetAIF grid programs compiled for {self.batch_envs} envs in {elapsed:.0f} s")
 
     def evaluate(self, rows: Sequence[Tuple[Cell, int]], batch_no: int, desc: str) -> dict:
         """Per-env numpy results of `rows` (at most batch_envs) after the full budget."""
         import jax
         from tqdm import tqdm
+        if self._advance is None:
+            self._compile()
         n = len(rows)
         grid = grid_arrays(self.cfg, rows, self.batch_envs)
         key = jax.random.fold_in(jax.random.PRNGKey(self.run.seed), batch_no)
@@ -347,6 +362,90 @@ def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunCon
     info.update(wall_s=result["wall_s"], compile_s=result["compile_s"])
     return result, info
 
+# ----- resume: every finished stage is stored as it finishes ---------------------------------------
+class StageStore:
+    """DIR/stages/: each NetAIF round, each baseline's evaluation and the running totals, written
+    atomically as each finishes. A rerun of the same reproduction (same config hash) loads them
+    instead of recomputing, so an interrupted `netaif reproduce` resumes where it stopped, with
+    the same numbers: every round's key is fold_in(seed, round) and its rows follow from the
+    stored results of the rounds before it (the bisection is deterministic)."""
+
+    def __init__(self, out_dir: str, digest: str, log):
+        self.dir = os.path.join(out_dir, "stages")
+        finished = self.check(out_dir, digest)
+        if finished:
+            log(f"resuming from {self.dir}: {len(finished)} finished stage(s)")
+        os.makedirs(self.dir, exist_ok=True)
+        hash_path = os.path.join(self.dir, "hash.txt")
+        if not os.path.exists(hash_path):
+            self._atomic(hash_path, lambda f: f.write(digest.encode()))
+
+    @staticmethod
+    def check(out_dir: str, digest: str) -> List[str]:
+        """The finished stages in out_dir; raises if they belong to a different reproduction."""
+        stages = os.path.join(out_dir, "stages")
+        hash_path = os.path.join(stages, "hash.txt")
+        if not os.path.exists(hash_path):
+            return []
+        with open(hash_path) as f:
+            stored = f.read().strip()
+        if stored != digest:
+            raise ConfigError(f"config field 'out' = {out_dir!r} is not allowed: it holds the stages of a "
+                              f"different reproduction (config hash {stored}, this one {digest}); "
+                              "use another --out folder, or delete its stages/ to start over")
+        return sorted(n for n in os.listdir(stages) if n.endswith(".json"))
+
+    def _path(self, name: str) -> str:
+        return os.path.join(self.dir, name)
+
+    @staticmethod
+    def _atomic(path: str, write) -> None:
+        tmp = path + ".tmp"
+        with open(tmp, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+
+    def load(self, name: str):
+        """(DataFrame or None, dict, {array name: array}) of a finished stage, or None."""
+        import pandas as pd
+        meta_path = self._path(name + ".json")
+        if not os.path.exists(meta_path):   # written last: a stage without it never finished
+            return None
+        with open(meta_path) as f:
+            meta = json.load(f)
+        frame_path = self._path(name + ".parquet")
+        frame = pd.read_parquet(frame_path) if os.path.exists(frame_path) else None
+        arrays = {}
+        if os.path.exists(self._path(name + ".npz")):
+            with np.load(self._path(name + ".npz")) as data:
+                arrays = {k: data[k] for k in data.files}
+        return frame, meta, arrays
+
+    def save(self, name: str, meta: dict, frame=None, arrays: Optional[dict] = None) -> None:
+        """Stores a stage; its JSON is written last, so a stage counts only once complete."""
+        if arrays:
+            self._atomic(self._path(name + ".npz"), lambda f: np.savez(f, **arrays))
+        if frame is not None:
+            self._atomic(self._path(name + ".parquet"), lambda f: frame.to_parquet(f, index=False))
+        self._atomic(self._path(name + ".json"), lambda f: f.write(json.dumps(meta, default=float).encode()))
+
+
+def resume_hash(cfg: ReproduceConfig, base: RunConfig) -> str:
+    """What NetAIF's stored rounds depend on: the config without its time budget (which decides
+    how many rounds run, not their numbers). Baselines are checked per stage (baseline_stage),
+    so a resumed reproduction may add a newly trained baseline."""
+    return config_hash(dataclasses.replace(cfg, time_budget_s=0.0), base, [])
+
+
+def baseline_stage(index: int, run_dir: Optional[str]) -> Tuple[str, str]:
+    """(stage name, fingerprint) of a baseline: the fingerprint is its summary.json's hash, so a
+    retrained run in the same folder is evaluated again."""
+    if run_dir is None:
+        return "baseline_0_pd", "pd"
+    with open(os.path.join(run_dir, "summary.json"), "rb") as f:
+        fingerprint = hashlib.sha256(f.read()).hexdigest()[:16]
+    return f"baseline_{index}_{os.path.basename(os.path.normpath(run_dir))}", fingerprint
+
 
 # ----- the whole reproduction ----------------------------------------------------------------------
 def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, round_no: int):
@@ -385,17 +484,29 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     proposals, first = round_rows()
     batch_envs = len(fig6) + len(first)   # the largest batch: round 1 also carries Fig. 6
     frames, traces = [], {}
-    netaif = NetaifGrid(cfg, base, batch_envs, log)
+    store = StageStore(out_dir, resume_hash(cfg, base), log)
+    totals = store.load("netaif_totals")
+    netaif = NetaifGrid(cfg, base, batch_envs, log, counters=totals[1] if totals else None)
     round_no, stopped_early = 0, False
     rows = fig6 + first
     while True:
         round_no += 1
-        log(f"NetAIF round {round_no}: {len(rows)} envs ({sum(len(p) for p in proposals.values())} bisection points)")
-        result = netaif.evaluate(rows, round_no, f"NetAIF round {round_no}")
-        frame = results_frame("NetAIF", rows, result, round_no)
+        stage = f"netaif_round_{round_no}"
+        stored = store.load(stage)
+        if stored is None:
+            log(f"NetAIF round {round_no}: {len(rows)} envs ({sum(len(p) for p in proposals.values())} bisection points)")
+            result = netaif.evaluate(rows, round_no, f"NetAIF round {round_no}")
+            frame = results_frame("NetAIF", rows, result, round_no)
+            arrays = ({k: result[k][:, : len(fig6)] for k in ("error_trace_deg", "resets_per_chunk")}
+                      if round_no == 1 else {})
+            store.save(stage, {"envs": len(rows)}, frame, arrays)
+            store.save("netaif_totals", netaif.counters())
+        else:
+            log(f"NetAIF round {round_no}: loaded (finished earlier)")
+            frame, _, arrays = stored
         frames.append(frame)
         if round_no == 1:
-            traces = {k: result[k][:, : len(fig6)] for k in ("error_trace_deg", "resets_per_chunk")}
+            traces = dict(arrays)
             traces["cells"] = [(c.test, c.deviation, s) for c, s in fig6]
         tested = frame[frame["experiment"] != "fig6"]
         for t in tests:
@@ -413,17 +524,28 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
         proposals, rows = round_rows()
     methods = {"NetAIF": {"method": "NetAIF", "summary": {}, "wall_s": netaif.run_s, "compile_s": netaif.compile_s}}
     # Baselines on the Fig. 6 grid, through the shared harness.
-    for run_dir in [None] + list(baseline_dirs):
-        result, info = evaluate_baseline(run_dir, cfg, base, fig6, log)
-        name = "PD" if run_dir is None else info["method"].upper()
-        frames.append(results_frame(name, fig6, result, 1))
+    for index, run_dir in enumerate([None] + list(baseline_dirs)):
+        stage, fingerprint = baseline_stage(index, run_dir)
+        stored = store.load(stage)
+        if stored is not None and stored[1].get("fingerprint") != fingerprint:
+            stored = None   # another run in the same folder: evaluate it again
+        if stored is None:
+            result, info = evaluate_baseline(run_dir, cfg, base, fig6, log)
+            name = "PD" if run_dir is None else info["method"].upper()
+            frame = results_frame(name, fig6, result, 1)
+            store.save(stage, {"name": name, "info": info, "fingerprint": fingerprint}, frame)
+        else:
+            frame, meta, _ = stored
+            log(f"{meta['name']}: loaded (finished earlier)")
+            name, info = meta["name"], meta["info"]
+        frames.append(frame)
         methods[name] = info
     table = pd.concat(frames, ignore_index=True)
     table.to_parquet(os.path.join(out_dir, "results.parquet"), index=False)
     from netaif_jax import topology
     from netaif_jax.config import n_channels
     counts = topology.build(base.network, n_channels(), n_channels()).counts()
-    deploy = run_deploy_bench(cfg, out_dir, log)
+    deploy = run_deploy_bench(cfg, out_dir, log, store)
     return {
         "table": table, "traces": traces, "brackets": brackets, "stopped_early": stopped_early,
         "rounds": round_no, "methods": methods, "counts": counts, "deploy": deploy,
@@ -436,11 +558,15 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     }
 
 
-def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log) -> dict:
+def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log, store: Optional[StageStore] = None) -> dict:
     """Table 8: scripts/bench_deploy.py in its own process (it pins itself to one core)."""
     import subprocess
     script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "bench_deploy.py")
     path = os.path.join(out_dir, "bench_deploy.json")
+    stored = store.load("deploy") if store is not None else None
+    if stored is not None:
+        log("deployment timing: loaded (finished earlier)")
+        return stored[1]
     start = time.perf_counter()
     # The NumPy runtime is what is timed; its artifact builder must not claim the GPU this
     # process already holds.
@@ -451,7 +577,10 @@ def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log) -> dict:
         raise RuntimeError(f"scripts/bench_deploy.py failed:\n{done.stderr[-2000:]}")
     log(f"deployment timing ({cfg.deploy_steps} steps x {cfg.deploy_repeats}) in {time.perf_counter() - start:.0f} s")
     with open(path) as f:
-        return json.load(f)
+        result = json.load(f)
+    if store is not None:
+        store.save("deploy", result)
+    return result
 
 
 def config_hash(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str]) -> str:
@@ -480,6 +609,7 @@ def cmd_reproduce(args) -> int:
             raise ConfigError(f"config field 'baselines' = {run_dir!r} is not allowed: needs a folder written by "
                               "`netaif baseline METHOD --out DIR` (summary.json and policy_checkpoint/)")
     netaif_run_config(cfg, base, 1)   # validates the batch config before anything compiles
+    StageStore.check(args.out, resume_hash(cfg, base))  # before config.json changes
     from netaif_jax import runtime
     runtime.configure()
     os.makedirs(args.out, exist_ok=True)

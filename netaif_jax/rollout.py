@@ -267,18 +267,30 @@ def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] =
     # A scan body is counted once; on several devices each block's program counts its own envs.
     flops_total_per_iteration = metrics.compiled_flops(advance_fn) / (run.envs if blocks is None else blocks.block)
     traces, resets = [], []
-    wall_start = time.perf_counter()
-    while done < run.iterations:
-        carry, outputs = advance_fn(params, carry)
-        done += chunk
+
+    def consume(outputs, carry_then, done_then):
+        error_deg = to_host(outputs.error_deg)
         if run.trace_every:
-            traces.append(to_host(outputs.error_deg)[run.trace_every - 1::run.trace_every])
+            traces.append(error_deg[run.trace_every - 1::run.trace_every])
         resets.append(to_host(outputs.resets).sum(axis=0))
         if progress is not None:
             progress.update(chunk)
-            progress.set_postfix(median_error_deg=f"{float(np.median(to_host(outputs.error_deg)[-1])):.3f}")
+            progress.set_postfix(median_error_deg=f"{float(np.median(error_deg[-1])):.3f}")
         if on_chunk is not None:
-            on_chunk(params, carry, done)
+            on_chunk(params, carry_then, done_then)
+
+    wall_start = time.perf_counter()
+    # One chunk in flight while the host copies and checkpoints the one before: JAX dispatches
+    # asynchronously, so the device never waits for the host between chunks.
+    pending = None
+    while done < run.iterations:
+        carry, outputs = advance_fn(params, carry)
+        done += chunk
+        if pending is not None:
+            consume(*pending)
+        pending = (outputs, carry, done)
+    if pending is not None:
+        consume(*pending)
     jax.block_until_ready(carry)
     wall_s = time.perf_counter() - wall_start
     info = carry.env_state.info

@@ -148,21 +148,24 @@ def render(report: dict) -> str:
              "default network. Physics steps/s (2 per env step); best of "
              f"{report['settings']['repeats']} timed runs of {report['settings']['iterations']} iterations, "
              "all programs of a row in one process.", "",
-             "| envs | bare `mjx.step` | env | law + env | NetAIF loop | env / bare | NetAIF / bare | NetAIF / env "
-             "| compile bare / env / law / NetAIF (s) | peak memory per env |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
+             "| envs | bare `mjx.step` (idle arm) | bare, NetAIF's commands replayed | env | law + env | NetAIF loop "
+             "| env / bare | NetAIF / bare | NetAIF / replayed | NetAIF / env "
+             "| compile bare / env / law / NetAIF / replay (s) | peak memory per env |",
+             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
     for row in report["loop"]:
         if "skipped" in row:
-            lines.append(f"| {row['envs']:,} | skipped: {row['skipped']} | | | | | | | | |")
+            lines.append(f"| {row['envs']:,} | skipped: {row['skipped']} | | | | | | | | | | |")
             continue
         c = row["compile_s"]
         mem = row.get("peak_bytes_per_env")
         lines.append(
-            f"| {row['envs']:,} | {_fmt(row.get('bare_physics_steps_per_s'))} | {_fmt(row.get('env_physics_steps_per_s'))} "
+            f"| {row['envs']:,} | {_fmt(row.get('bare_physics_steps_per_s'))} "
+            f"| {_fmt(row.get('replay_physics_steps_per_s'))} | {_fmt(row.get('env_physics_steps_per_s'))} "
             f"| {_fmt(row.get('law_physics_steps_per_s'))} | {_fmt(row.get('netaif_physics_steps_per_s'))} "
             f"| {_fmt(row.get('env_over_bare'), 3)} | {_fmt(row.get('netaif_over_bare'), 3)} "
-            f"| {_fmt(row.get('netaif_over_env'), 3)} | "
-            + " / ".join(_fmt(c.get(k), 1) for k in ("bare", "env", "law", "netaif"))
+            f"| {_fmt(row.get('netaif_over_replay'), 3)} | {_fmt(row.get('netaif_over_env'), 3)} | "
+            + " / ".join(_fmt(c.get(k), 1) for k in ("bare", "env", "law", "netaif", "replay"))
+            + (f" (in parallel: {c['parallel_compile_wall']:.1f} wall)" if "parallel_compile_wall" in c else "")
             + f" | {'-' if mem is None else f'{mem / 1024:,.1f} KiB'} |")
     lines.append("")
     ppo = report.get("ppo")
@@ -209,7 +212,7 @@ def plot(report: dict, out_dir: str, stem: str) -> list:
     envs_axis = [r["envs"] for r in rows]
     for kind, ylabel in (("throughput", "physics steps / s"), ("cost", "us per env step")):
         fig, ax = plt.subplots(figsize=(6, 4))
-        for program in ("bare", "env", "law", "netaif"):
+        for program in ("bare", "replay", "env", "law", "netaif"):
             key = f"{program}_physics_steps_per_s"
             if all(key in r for r in rows):
                 sps = [r[key] for r in rows]
@@ -232,7 +235,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096, 16384, 65536])
     parser.add_argument("--only", nargs="+", choices=PARTS, default=list(PARTS))
-    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif"])
+    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"])
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--time-budget-s", type=float, default=540.0,
@@ -267,7 +270,7 @@ def main(argv=None) -> int:
             # timed work scaled by the batch ratio.
             estimate = None
             if last is not None and "process_s" in last:
-                compile_s = sum(last["compile_s"].values())
+                compile_s = last.get("setup_wall_s") or sum(last["compile_s"].values())
                 estimate = compile_s + (last["process_s"] - compile_s) * n / last["envs"]
             budget = left() - reserve
             if budget <= 0 or (estimate is not None and estimate > budget):

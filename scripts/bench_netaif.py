@@ -7,7 +7,12 @@ For each batch size, three compiled programs over the same per-env models and st
   env:     the ValveEnv step with zero actions;
   law:     control law + env step, command = clip(error) (splits the loop's overhead into
            control law and network);
-  netaif:  control law + NetAIF network step + env step (the real loop).
+  netaif:  control law + NetAIF network step + env step (the real loop);
+  replay:  bare mjx.step again, but replaying the actuator commands the NetAIF loop produced
+           (recorded once, untimed). MJX's constraint solver stops early when it converges
+           (a while_loop, which under vmap runs until the slowest env is done), so physics of
+           a moving, grasping arm costs more per step than physics of an idle one. `replay`
+           is the ceiling on the same trajectory: netaif/replay is the loop's own overhead.
 Each is timed over `--repeats` runs after a warm-up. Ratios are within one process, so they
 hold on a noisy machine. Also reports XLA's FLOP estimates per iteration (pre-fusion).
 """
@@ -37,8 +42,8 @@ def _time(fn, *args, repeats: int) -> float:
 
 
 def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str, deviation: float,
-               which: tuple = ("bare", "env", "law", "netaif")) -> dict:
-    """Times the programs named in `which` (bare, env, law, netaif) at one batch size."""
+               which: tuple = ("bare", "env", "law", "netaif", "replay")) -> dict:
+    """Times the programs named in `which` (bare, env, law, netaif, replay) at one batch size."""
     import jax
     import jax.numpy as jnp
     from envs.mjx_import import mjx
@@ -52,6 +57,7 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     n_sub = run.env.scene.n_substeps
     key = jax.random.PRNGKey(0)
     compile_s = {}
+    setup_start = time.perf_counter()
 
     start = time.perf_counter()
     init = jax.jit(experiment.init).lower(key).compile()
@@ -80,18 +86,51 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     def netaif(params, carry):
         return experiment.advance(params, carry, iterations)[0]
 
+    def record_ctrl(params, carry):
+        def one(c, _):
+            c = experiment.iterate(params, c, models, in_axes)[0]
+            return c, c.env_state.pipeline_state.ctrl
+        return jax.lax.scan(one, carry, None, length=iterations)[1]              # [iterations, B, nu]
+
+    def replay(data, ctrl_sequence):
+        step = jax.vmap(mjx.step, in_axes=(in_axes, 0))
+
+        def one(d, ctrl):
+            d = d.replace(ctrl=ctrl)
+            return jax.lax.fori_loop(0, n_sub, lambda _, x: step(models, x), d), None
+        return jax.lax.scan(one, data, ctrl_sequence)[0]
+
+    ctrl_sequence = jax.jit(record_ctrl)(params, carry) if "replay" in which else None
     programs = {}
     for name, fn, args in (("bare", bare, (carry.env_state.pipeline_state,)),
                            ("env", env_only, (carry.env_state,)),
                            ("law", law_only, (carry,)),
-                           ("netaif", netaif, (params, carry))):
+                           ("netaif", netaif, (params, carry)),
+                           ("replay", replay, (carry.env_state.pipeline_state, ctrl_sequence))):
         if name not in which:
             continue
         start = time.perf_counter()
-        programs[name] = (jax.jit(fn).lower(*args).compile(), args)
-        compile_s[name] = time.perf_counter() - start
+        programs[name] = (jax.jit(fn).lower(*args), args)
+        compile_s[name] = time.perf_counter() - start      # tracing + lowering (Python, serial)
 
-    result = {"envs": n_envs, "iterations": iterations, "n_substeps": n_sub, "compile_s": compile_s}
+    # XLA compiles in parallel threads (it releases the GIL): on a GPU host this turns ~5 x 20 s
+    # of serial compiles into about the longest one. Each program's figure is its tracing plus
+    # its own compile, measured in its thread (so slightly inflated by the others).
+    def compile_one(name):
+        start = time.perf_counter()
+        compiled = programs[name][0].compile()
+        return name, compiled, time.perf_counter() - start
+
+    from concurrent.futures import ThreadPoolExecutor
+    start = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=len(programs)) as pool:
+        for name, compiled, seconds in pool.map(compile_one, list(programs)):
+            programs[name] = (compiled, programs[name][1])
+            compile_s[name] += seconds
+    compile_s["parallel_compile_wall"] = time.perf_counter() - start
+
+    result = {"envs": n_envs, "iterations": iterations, "n_substeps": n_sub, "compile_s": compile_s,
+              "setup_wall_s": time.perf_counter() - setup_start}   # init, recording, every compile
     for name, (compiled, args) in programs.items():
         seconds = _time(compiled, *args, repeats=repeats)
         result[f"{name}_physics_steps_per_s"] = n_envs * iterations * n_sub / seconds
@@ -105,6 +144,9 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
         result["law_over_env"] = result["law_physics_steps_per_s"] / result["env_physics_steps_per_s"]
         result["netaif_over_law"] = result["netaif_physics_steps_per_s"] / result["law_physics_steps_per_s"]
     result["netaif_over_bare"] = result["netaif_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
+    if "replay" in which:
+        result["replay_over_bare"] = result["replay_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
+        result["netaif_over_replay"] = result["netaif_physics_steps_per_s"] / result["replay_physics_steps_per_s"]
     flops_total = metrics.compiled_flops(programs["netaif"][0]) / n_envs
     result["flops_per_iteration"] = {
         "netaif_loop": flops_total,
@@ -123,8 +165,8 @@ def main(argv=None) -> int:
     parser.add_argument("--case", default="A")
     parser.add_argument("--deviation", type=float, default=0.75)
     parser.add_argument("--out", default=None)
-    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif"],
-                        help="programs to time: bare, env, law, netaif")
+    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"],
+                        help="programs to time: bare, env, law, netaif, replay")
     args = parser.parse_args(argv)
     runtime.configure()
     import jax
@@ -142,6 +184,8 @@ def main(argv=None) -> int:
             line += f"  netaif/env {row['netaif_over_env']:.3f}  netaif/bare {row['netaif_over_bare']:.3f}"
         if "law_over_env" in row:
             line += f"  law/env {row['law_over_env']:.3f}  netaif/law {row['netaif_over_law']:.3f}"
+        if "netaif_over_replay" in row:
+            line += f"  replay/bare {row['replay_over_bare']:.3f}  netaif/replay {row['netaif_over_replay']:.3f}"
         print(line, flush=True)
     report = {"device": jax.devices()[0].device_kind, "platform": jax.devices()[0].platform,
               "jax": jax.__version__, "mujoco": mujoco.__version__,

@@ -116,3 +116,33 @@ def test_per_env_case_and_deviation_match_the_config_path():
         b = randomization.property_values(env, per_env)
         for name in a:
             np.testing.assert_allclose(a[name], b[name], rtol=1e-6, err_msg=f"{case} {name}")
+
+
+def test_an_interrupted_reproduction_resumes_with_the_same_numbers(tiny_report, tmp_path, capsys):
+    """Copy the finished tiny run, drop its PD stage and report (as if killed after NetAIF),
+    rerun: NetAIF's rounds and the deployment timing load from stages/, only PD recomputes,
+    and every stored result equals the uninterrupted run's. A different config is refused."""
+    import shutil
+    import pandas as pd
+    from netaif_jax.cli import main
+    out, _ = tiny_report
+    copy = str(tmp_path / "resumed")
+    shutil.copytree(out, copy)
+    for name in os.listdir(os.path.join(copy, "stages")):
+        if name.startswith("baseline_0_pd"):
+            os.remove(os.path.join(copy, "stages", name))
+    for name in ("REPORT.md", "results.parquet"):
+        os.remove(os.path.join(copy, name))
+    capsys.readouterr()
+    assert main(["reproduce", "--size", "tiny", "--out", copy]) == 0
+    log = capsys.readouterr().err
+    assert "NetAIF round 1: loaded" in log and "deployment timing: loaded" in log
+    assert "NetAIF grid programs compiled" not in log      # no NetAIF work was redone
+    assert re.search(r"pd: \d+ envs x \d+ iterations", log)  # the missing stage was
+    key = ["method", "experiment", "test", "case", "deviation", "value", "grid_index", "filter_case", "shape", "round"]
+    first = pd.read_parquet(os.path.join(out, "results.parquet")).sort_values(key, kind="stable").reset_index(drop=True)
+    again = pd.read_parquet(os.path.join(copy, "results.parquet")).sort_values(key, kind="stable").reset_index(drop=True)
+    pd.testing.assert_frame_equal(first, again)
+    assert os.path.exists(os.path.join(copy, "REPORT.md"))
+    code = main(["reproduce", "--size", "tiny", "--seeds", "2", "--out", copy])
+    assert code == 2 and "'out'" in capsys.readouterr().err
