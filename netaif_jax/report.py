@@ -309,7 +309,13 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
     # Plots
     pngs = plots(cfg, measured, out_dir)
     md += ["## Figures", ""] + [f"![{name}]({name})" for name in pngs] + [""]
-    md += ["Rendering a video of each shape is not built yet.", ""]
+    videos = measured.get("videos") or {}
+    if videos.get("gifs"):
+        md += [f"Rollouts of one env per shape (NetAIF, default physics, {videos['iterations']} iterations in "
+               f"{videos['frames']} frames; MuJoCo's renderer, headless):", ""]
+        md += [" ".join(f"![{shape}]({name})" for shape, name in videos["gifs"].items()), ""]
+    else:
+        md += [f"Rollout videos were skipped: {videos.get('skipped', 'not rendered')}", ""]
 
     md += ["## Where our measurements disagree with the paper", ""]
     md += [f"- {n}" for n in notes] if notes else ["- Nowhere that our confidence intervals can tell."]

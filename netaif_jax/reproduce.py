@@ -500,7 +500,7 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
             arrays = ({k: result[k][:, : len(fig6)] for k in ("error_trace_deg", "resets_per_chunk")}
                       if round_no == 1 else {})
             store.save(stage, {"envs": len(rows)}, frame, arrays)
-            store.save("netaif_totals", netaif.counters())
+            store.save("netaif_totals", {**netaif.counters(), "device": jax.devices()[0].device_kind})
         else:
             log(f"NetAIF round {round_no}: loaded (finished earlier)")
             frame, _, arrays = stored
@@ -546,6 +546,9 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     from netaif_jax.config import n_channels
     counts = topology.build(base.network, n_channels(), n_channels()).counts()
     deploy = run_deploy_bench(cfg, out_dir, log, store)
+    videos = render_videos(cfg, base, out_dir, log, store)
+    # Where NetAIF's rounds ran: a resumed run (say, rendering the videos) may run elsewhere.
+    device = store.load("netaif_totals")[1]["device"]
     return {
         "table": table, "traces": traces, "brackets": brackets, "stopped_early": stopped_early,
         "rounds": round_no, "methods": methods, "counts": counts, "deploy": deploy,
@@ -553,7 +556,7 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
         "compiles": netaif.compiles + len(methods) - 1, "batch_envs": batch_envs,
         "netaif_env_iterations": netaif.env_iterations, "netaif_run_s": netaif.run_s,
         "netaif_compile_s": netaif.compile_s, "wall_s": time.perf_counter() - wall_start,
-        "device": jax.devices()[0].device_kind, "run_config": netaif.run,
+        "device": device, "run_config": netaif.run, "videos": videos,
         "baselines": {name: m.get("summary", {}) for name, m in methods.items()},
     }
 
@@ -580,6 +583,33 @@ def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log, store: Optional[St
         result = json.load(f)
     if store is not None:
         store.save("deploy", result)
+    return result
+
+
+def render_videos(cfg: ReproduceConfig, base: RunConfig, out_dir: str, log, store: StageStore) -> dict:
+    """rollout_<shape>.gif of one NetAIF rollout per shape (default physics, cfg.iterations), or
+    {"skipped": reason} where no GL context can be made; a later resume on a machine with GL
+    renders them (a skip is not stored as finished)."""
+    from envs.valve.render import RenderUnavailable
+    from netaif_jax import video
+    stored = store.load("video")
+    if stored is not None and all(os.path.exists(os.path.join(out_dir, os.path.basename(p)))
+                                  for p in stored[1]["gifs"].values()):
+        log("videos: loaded (finished earlier)")
+        return stored[1]
+    frames = max(f for f in range(1, 41) if cfg.iterations % f == 0)
+    run = base.replace(**{"iterations": cfg.iterations, "env.case": "default", "env.deviation": 0.0,
+                          "seed": cfg.seed, "tolerance_deg": cfg.tolerance_deg})
+    start = time.perf_counter()
+    try:
+        gifs = video.write_gifs(run, out_dir, frames=frames, seed=cfg.seed)
+    except RenderUnavailable as error:
+        log(f"videos: skipped: {error}")
+        return {"skipped": str(error)}
+    result = {"gifs": {shape: os.path.basename(path) for shape, path in gifs.items()}, "frames": frames,
+              "iterations": cfg.iterations}
+    store.save("video", result)
+    log(f"videos: {len(gifs)} GIFs of {frames} frames in {time.perf_counter() - start:.0f} s")
     return result
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 
 DEFAULT_CACHE_DIR = os.path.join(os.path.expanduser("~"), ".cache", "netaif_jax", "xla")
 
@@ -49,6 +50,11 @@ def configure(cache_dir: str | None = None, min_compile_time_s: float = 0.5,
     Returns the cache folder ('' when disabled with NETAIF_JAX_CACHE=off).
     """
     exact = exact_requested() if exact is None else exact
+    # MuJoCo picks its GL backend once, when it is imported: headless EGL (GPU drivers or
+    # Mesa's software EGL) unless the user chose. A context is made only when a picture is
+    # rendered (envs/valve/render.py), so this costs nothing otherwise.
+    if sys.platform.startswith("linux"):
+        os.environ.setdefault("MUJOCO_GL", "egl")
     if exact:
         from jax._src import xla_bridge
         if xla_bridge.backends_are_initialized() and not is_exact():

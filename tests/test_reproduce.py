@@ -82,6 +82,15 @@ def test_report_pngs_open_and_raw_results_are_complete(tiny_report):
     assert (netaif["experiment"] == "fig6").sum() == n_fig6
     assert set(netaif["test"][netaif["experiment"] != "fig6"]) == set(reproduce.TESTS)
     assert np.isfinite(table["final_error_deg"]).all()
+    # Videos: one GIF per shape that opens with frames, or a skip that says why (no GL here).
+    if "Rollout videos were skipped:" in text:
+        assert re.search(r"skipped: MuJoCo could not create .* GL context", text)
+    else:
+        from PIL import Image
+        for shape in ("square", "triangle", "circle"):
+            assert f"](rollout_{shape}.gif)" in text
+            with Image.open(os.path.join(out, f"rollout_{shape}.gif")) as gif:
+                assert gif.n_frames > 10 and gif.size == (320, 240)
     with open(os.path.join(out, "config.json")) as f:
         resolved = json.load(f)
     assert reproduce.ReproduceConfig.from_dict(resolved["reproduce"]) == cfg
@@ -137,6 +146,7 @@ def test_an_interrupted_reproduction_resumes_with_the_same_numbers(tiny_report, 
     assert main(["reproduce", "--size", "tiny", "--out", copy]) == 0
     log = capsys.readouterr().err
     assert "NetAIF round 1: loaded" in log and "deployment timing: loaded" in log
+    assert "videos: loaded" in log or "videos: skipped" in log
     assert "NetAIF grid programs compiled" not in log      # no NetAIF work was redone
     assert re.search(r"pd: \d+ envs x \d+ iterations", log)  # the missing stage was
     key = ["method", "experiment", "test", "case", "deviation", "value", "grid_index", "filter_case", "shape", "round"]
