@@ -268,9 +268,10 @@ class NetaifGrid:
         key = jax.random.PRNGKey(0)
         grid = grid_arrays(self.cfg, [(Cell("fig6", "default"), 0)], self.batch_envs)
         template = self.experiment.template()
-        init = jax.jit(self.experiment.init).lower(key, grid, template).compile()
+        init_lowered = jax.jit(self.experiment.init).lower(key, grid, template)
+        init = init_lowered.compile()
         self._init = lambda k, g: init(k, g, template)  # noqa: E731
-        params, carry = jax.eval_shape(self.experiment.init, key, grid, template)
+        params, carry = init_lowered.out_info   # shapes without tracing init again
         self._advance = jax.jit(lambda p, c: self.experiment.advance(p, c, self.chunk)).lower(params, carry).compile()
         elapsed = time.perf_counter() - start
         self.compile_s += elapsed

@@ -223,10 +223,12 @@ class Experiment:
         """
         start = time.perf_counter()
         template = self.template()
-        init_compiled = jax.jit(self.init).lower(key, template).compile()
+        init_lowered = jax.jit(self.init).lower(key, template)
+        init_compiled = init_lowered.compile()
         init_fn = lambda k: init_compiled(k, template)  # noqa: E731
-        # Shapes only: the chunk program compiles without running init a second time.
-        params, carry = jax.eval_shape(self.init, key, template)
+        # Shapes only, from the lowering: the chunk program compiles without running or
+        # tracing init again (a second trace was ~2 s of a warm CPU start's ~15 s).
+        params, carry = init_lowered.out_info
         chunk = min(self.run.chunk, self.run.iterations)
         blocks = self.blocks()
         if blocks is None:
