@@ -77,7 +77,8 @@ class ReproduceConfig:
     deploy_steps: int = 2000             # Table 8: recorded native-MuJoCo episode length
     deploy_repeats: int = 5
     seed: int = 0
-    time_budget_s: float = 0.0           # 0: none; else no new bisection round starts after it
+    time_budget_s: float = 0.0           # 0: none; else no new bisection round starts after it (wall
+                                         # summed over the processes of a resumed reproduction)
 
     def __post_init__(self):
         check_choice("size", self.size, SIZES)
@@ -487,6 +488,8 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     frames, traces = [], {}
     store = StageStore(out_dir, resume_hash(cfg, base), log)
     totals = store.load("netaif_totals")
+    earlier = store.load("walls")
+    earlier_wall_s = sum(p["wall_s"] for p in earlier[1]["processes"]) if earlier else 0.0
     netaif = NetaifGrid(cfg, base, batch_envs, log, counters=totals[1] if totals else None)
     round_no, stopped_early = 0, False
     rows = fig6 + first
@@ -518,7 +521,8 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
             brackets[t] = bisection.update(brackets[t], indices, passed)
         if all(b.done for b in brackets.values()):
             break
-        if cfg.time_budget_s and time.perf_counter() - wall_start > cfg.time_budget_s:
+        # The budget covers the whole reproduction, earlier (interrupted) processes included.
+        if cfg.time_budget_s and earlier_wall_s + time.perf_counter() - wall_start > cfg.time_budget_s:
             stopped_early = True
             log("time budget reached: bisection stops with open brackets")
             break
@@ -550,13 +554,18 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     videos = render_videos(cfg, base, out_dir, log, store)
     # Where NetAIF's rounds ran: a resumed run (say, rendering the videos) may run elsewhere.
     device = store.load("netaif_totals")[1]["device"]
+    # Wall time summed over every process that worked on this reproduction.
+    processes = (earlier[1]["processes"] if earlier else []) + [
+        {"wall_s": time.perf_counter() - wall_start, "device": jax.devices()[0].device_kind}]
+    store.save("walls", {"processes": processes})
     return {
         "table": table, "traces": traces, "brackets": brackets, "stopped_early": stopped_early,
         "rounds": round_no, "methods": methods, "counts": counts, "deploy": deploy,
         "flops_network_per_iteration": netaif.flops_network_per_iteration,
         "compiles": netaif.compiles + len(methods) - 1, "batch_envs": batch_envs,
         "netaif_env_iterations": netaif.env_iterations, "netaif_run_s": netaif.run_s,
-        "netaif_compile_s": netaif.compile_s, "wall_s": time.perf_counter() - wall_start,
+        "netaif_compile_s": netaif.compile_s, "wall_s": sum(p["wall_s"] for p in processes),
+        "processes": processes,
         "device": device, "run_config": netaif.run, "videos": videos,
         "baselines": {name: m.get("summary", {}) for name, m in methods.items()},
     }
@@ -670,5 +679,6 @@ def add_commands(sub) -> None:
     p.add_argument("--seeds", type=int, default=0, help="envs per shape and grid point (overrides the preset)")
     p.add_argument("--iterations", type=int, default=0, help="iterations per run (overrides the preset)")
     p.add_argument("--time-budget", dest="time_budget", type=float, default=0.0,
-                   help="seconds; no new bisection round starts after it (open brackets are reported)")
+                   help="seconds, summed over the processes of a resumed reproduction; no new bisection round "
+                        "starts after it (open brackets are reported)")
     p.set_defaults(func=cmd_reproduce)

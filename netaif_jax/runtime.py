@@ -51,10 +51,12 @@ def configure(cache_dir: str | None = None, min_compile_time_s: float = 0.5,
     """
     exact = exact_requested() if exact is None else exact
     # MuJoCo picks its GL backend once, when it is imported: headless EGL (GPU drivers or
-    # Mesa's software EGL) unless the user chose. A context is made only when a picture is
-    # rendered (envs/valve/render.py), so this costs nothing otherwise.
-    if sys.platform.startswith("linux"):
-        os.environ.setdefault("MUJOCO_GL", "egl")
+    # Mesa's software EGL) unless the user chose, but only where libEGL loads. With
+    # MUJOCO_GL=egl and no libEGL, `import mujoco` itself fails (PyOpenGL raises while
+    # importing), which would take every command down, not just the pictures. A context is
+    # made only when a picture is rendered (envs/valve/render.py).
+    if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ and egl_loadable():
+        os.environ["MUJOCO_GL"] = "egl"
     if exact:
         from jax._src import xla_bridge
         if xla_bridge.backends_are_initialized() and not is_exact():
@@ -70,6 +72,20 @@ def configure(cache_dir: str | None = None, min_compile_time_s: float = 0.5,
     jax.config.update("jax_persistent_cache_min_compile_time_secs", min_compile_time_s)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return cache_dir
+
+
+def egl_loadable() -> bool:
+    """Whether this machine has a libEGL that loads (so MUJOCO_GL=egl cannot break imports)."""
+    import ctypes
+    import ctypes.util
+    name = ctypes.util.find_library("EGL")
+    if not name:
+        return False
+    try:
+        ctypes.CDLL(name)
+    except OSError:
+        return False
+    return True
 
 
 def is_exact() -> bool:

@@ -128,6 +128,17 @@ def hlo_counts(compiled) -> dict:
     }
 
 
+def network_step_program(experiment, params, carry):
+    """The compiled vmapped network step of the run, alone (as Experiment counts its FLOPs)."""
+    import jax
+    import jax.numpy as jnp
+    from netaif_jax import network
+    from netaif_jax.config import n_channels
+    errors = jnp.zeros((experiment.run.envs, n_channels()))
+    step = jax.vmap(network.step, in_axes=(experiment.params_in_axes, 0, 0, None))
+    return jax.jit(lambda p, s, e: step(p, s, e, experiment.choices)).lower(params, carry.net_state, errors).compile()
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, default=4096)
@@ -213,6 +224,8 @@ def main(argv=None) -> int:
         "pipelined_over_synchronous": (loops["pipelined"]["physics_steps_per_s_traced"]
                                        / loops["synchronous"]["physics_steps_per_s_traced"]),
         "chunk_program_hlo": hlo_counts(advance_fn),
+        # The network step alone (padded 0/1 masks, dense): does it add gathers or library calls?
+        "network_step_hlo": hlo_counts(network_step_program(experiment, params, carry)),
         "loops": loops,
     }
     text = json.dumps(summary, indent=2)
@@ -229,7 +242,8 @@ def main(argv=None) -> int:
     print(f"pipelined / synchronous throughput: {summary['pipelined_over_synchronous']:.3f}")
     for op in loops["pipelined"]["trace"].get("top_ops", [])[:12]:
         print(f"  {op['share']:6.1%} {op['total_ms']:9.1f} ms  x{op['count']:<6} {op['name'][:90]}")
-    print(json.dumps(summary["chunk_program_hlo"]))
+    print("chunk program HLO:", json.dumps(summary["chunk_program_hlo"]))
+    print("network step HLO:", json.dumps(summary["network_step_hlo"]))
     return 0
 
 
