@@ -19,8 +19,9 @@ from envs.valve.config import SHAPES
 from netaif_jax.config import RunConfig
 
 
-def record(run: RunConfig, frames: int, seed: int = 0) -> Dict[str, np.ndarray]:
+def record(run: RunConfig, frames: int, seed: int = 0, experiment=None) -> Dict[str, np.ndarray]:
     """Runs `run` (its envs, shapes and iterations) and keeps `frames` evenly spaced states.
+    experiment: a rollout.Experiment of `run` to reuse (default: built here).
 
     Returns qpos [frames + 1, B, nq], mocap_pos [frames + 1, B, nmocap, 3], mocap_quat
     [..., 4], error_deg [frames + 1, B] (frame 0 is the reset state), geom_pos [B, ngeom, 3]
@@ -33,7 +34,7 @@ def record(run: RunConfig, frames: int, seed: int = 0) -> Dict[str, np.ndarray]:
     if run.iterations % frames:
         raise ValueError(f"frames={frames} must divide iterations={run.iterations}")
     per_frame = run.iterations // frames
-    experiment = rollout.Experiment(run)
+    experiment = experiment if experiment is not None else rollout.Experiment(run)
 
     def program(key):
         params, carry = experiment.init(key)
@@ -67,9 +68,10 @@ def write_gifs(run: RunConfig, out_dir: str, frames: int = 40, fps: float = 8.0,
     from envs.valve import render
     from netaif_jax import rollout
     run = run.replace(**{"envs": len(SHAPES), "env.shape": "mixed", "chunk": run.iterations, "trace_every": 0})
-    mj_model = rollout.Experiment(run).env.mj_model
+    experiment = rollout.Experiment(run)
+    mj_model = experiment.env.mj_model
     render.make_renderer(mj_model, 16, 16).close()   # fail fast (before the rollout) without GL
-    recorded = record(run, frames, seed)
+    recorded = record(run, frames, seed, experiment)
     paths = {}
     for env_index, shape_id in enumerate(recorded["shape_ids"]):
         shape = SHAPES[int(shape_id)]

@@ -37,7 +37,10 @@ def test_render_states_draws_the_valve_and_the_arm_moving():
     try:
         render.make_renderer(model, 16, 16).close()
     except render.RenderUnavailable as error:
-        pytest.skip(f"no GL context on this machine: {error}")
+        # No GL here: what must hold then is the clear error, naming the backend and the fix.
+        # (Only one try: after a failed GLFW start, a second context attempt aborts the process.)
+        assert "GL context" in str(error) and "MUJOCO_GL=egl" in str(error)
+        return
     qpos = np.tile(model.qpos0, (2, 1))
     qpos[1, env.index["arm_qpos"][0]] += 0.6            # swing the base joint
     frames = render.render_states(model, qpos, width=96, height=72, captions=["a", "b"])

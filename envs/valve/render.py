@@ -2,9 +2,9 @@
 
 Knows the scene, not who moved it: a caller hands in recorded states (qpos, the valve's mocap
 pose and the per-env handle placement) and gets RGB frames or a GIF back. MuJoCo picks its GL
-backend from MUJOCO_GL; this module asks for EGL (GPU drivers or Mesa's software EGL) unless
-the caller chose, and raises RenderUnavailable with the reason when no GL context can be made,
-so reports can skip pictures with a clear message instead of failing.
+backend from MUJOCO_GL when it is imported (netaif_jax.runtime.configure chooses EGL where
+libEGL loads); this module raises RenderUnavailable with the reason when no GL context can be
+made, so reports can skip pictures with a clear message instead of failing.
 """
 
 from __future__ import annotations
@@ -23,11 +23,8 @@ def make_renderer(mj_model, width: int = 320, height: int = 240):
     """A mujoco.Renderer, or RenderUnavailable naming what failed and what to set.
 
     MUJOCO_GL must be set before mujoco is first imported (netaif_jax.runtime.configure sets
-    egl on Linux); set afterwards it has no effect, which the message says.
+    egl where libEGL loads); set afterwards it has no effect, which the message says.
     """
-    import sys
-    if "mujoco" not in sys.modules:
-        os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import mujoco
         return mujoco.Renderer(mj_model, height=height, width=width)
@@ -58,10 +55,11 @@ def render_states(mj_model, qpos: np.ndarray, mocap_pos: Optional[np.ndarray] = 
     geom_pos [ngeom, 3]: that env's geom placement (randomization parks the inactive handles).
     captions: one text per frame, drawn in the top-left corner.
     """
+    import copy
     import mujoco
     model = mj_model
-    if geom_pos is not None:
-        model = _copy_model(model)
+    if geom_pos is not None:   # a copy: the caller's model keeps its own placement
+        model = copy.deepcopy(model)
         model.geom_pos[:] = geom_pos
     data = mujoco.MjData(model)
     renderer = make_renderer(model, width, height)
@@ -81,11 +79,6 @@ def render_states(mj_model, qpos: np.ndarray, mocap_pos: Optional[np.ndarray] = 
     finally:
         renderer.close()
     return frames
-
-
-def _copy_model(mj_model):
-    import copy
-    return copy.deepcopy(mj_model)
 
 
 def _caption(frame: np.ndarray, text: str) -> np.ndarray:
