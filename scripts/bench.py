@@ -168,6 +168,14 @@ def render(report: dict) -> str:
             + (f" (in parallel: {c['parallel_compile_wall']:.1f} wall)" if "parallel_compile_wall" in c else "")
             + f" | {'-' if mem is None else f'{mem / 1024:,.1f} KiB'} |")
     lines.append("")
+    fixed = [r for r in report["loop"] if "replay_fixed_over_bare_fixed" in r]
+    if fixed:
+        lines.append("* The solver's early exit, turned off (`opt.tolerance = 0`, every physics step runs all its "
+                     "solver and line-search iterations): " + "; ".join(
+                         f"{r['envs']:,} envs: idle {_fmt(r['bare_fixed_physics_steps_per_s'])}, NetAIF's commands "
+                         f"replayed {_fmt(r['replay_fixed_physics_steps_per_s'])} physics steps/s "
+                         f"(replayed / idle {r['replay_fixed_over_bare_fixed']:.3f}, against "
+                         f"{r['replay_over_bare']:.3f} with the exit on)" for r in fixed if "replay_over_bare" in r) + ".")
     ppo = report.get("ppo")
     if ppo:
         lines.append(f"* PPO training (brax, {ppo['envs']:,} envs, {ppo['num_timesteps']:,} steps): "

@@ -13,6 +13,8 @@ For each batch size, three compiled programs over the same per-env models and st
            (a while_loop, which under vmap runs until the slowest env is done), so physics of
            a moving, grasping arm costs more per step than physics of an idle one. `replay`
            is the ceiling on the same trajectory: netaif/replay is the loop's own overhead.
+  bare_fixed, replay_fixed (opt-in): the same two with the solver's early exit off
+           (opt.tolerance = 0), to check that the exit is what separates them.
 Each is timed over `--repeats` runs after a warm-up. Ratios are within one process, so they
 hold on a noisy machine. Also reports XLA's FLOP estimates per iteration (pre-fusion).
 """
@@ -100,13 +102,33 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
             return jax.lax.fori_loop(0, n_sub, lambda _, x: step(models, x), d), None
         return jax.lax.scan(one, data, ctrl_sequence)[0]
 
-    ctrl_sequence = jax.jit(record_ctrl)(params, carry) if "replay" in which else None
+    # Why replay costs more than idle physics: with the solver's early exit turned off
+    # (opt.tolerance = 0: every step runs all `iterations` solver and line-search iterations),
+    # idle and replayed physics should cost the same if the exit is the whole difference.
+    fixed_models = models.replace(opt=models.opt.replace(tolerance=jnp.zeros_like(models.opt.tolerance)))
+
+    def bare_fixed(data):
+        step = jax.vmap(mjx.step, in_axes=(in_axes, 0))
+        return jax.lax.scan(lambda d, _: (step(fixed_models, d), None), data, None, length=iterations * n_sub)[0]
+
+    def replay_fixed(data, ctrl_sequence):
+        step = jax.vmap(mjx.step, in_axes=(in_axes, 0))
+
+        def one(d, ctrl):
+            d = d.replace(ctrl=ctrl)
+            return jax.lax.fori_loop(0, n_sub, lambda _, x: step(fixed_models, x), d), None
+        return jax.lax.scan(one, data, ctrl_sequence)[0]
+
+    ctrl_sequence = jax.jit(record_ctrl)(params, carry) if {"replay", "replay_fixed"} & set(which) else None
     programs = {}
-    for name, fn, args in (("bare", bare, (carry.env_state.pipeline_state,)),
+    data0 = carry.env_state.pipeline_state
+    for name, fn, args in (("bare", bare, (data0,)),
                            ("env", env_only, (carry.env_state,)),
                            ("law", law_only, (carry,)),
                            ("netaif", netaif, (params, carry)),
-                           ("replay", replay, (carry.env_state.pipeline_state, ctrl_sequence))):
+                           ("replay", replay, (data0, ctrl_sequence)),
+                           ("bare_fixed", bare_fixed, (data0,)),
+                           ("replay_fixed", replay_fixed, (data0, ctrl_sequence))):
         if name not in which:
             continue
         start = time.perf_counter()
@@ -135,18 +157,15 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
         seconds = _time(compiled, *args, repeats=repeats)
         result[f"{name}_physics_steps_per_s"] = n_envs * iterations * n_sub / seconds
         result[f"{name}_s"] = seconds
-    result["env_over_bare"] = result["env_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
+    sps = {name: result[f"{name}_physics_steps_per_s"] for name in programs}
+    for top, bottom in (("env", "bare"), ("netaif", "env"), ("law", "env"), ("netaif", "law"),
+                        ("netaif", "bare"), ("replay", "bare"), ("netaif", "replay"),
+                        ("replay_fixed", "bare_fixed"), ("bare_fixed", "bare")):
+        if top in sps and bottom in sps:                   # only the pairs whose programs ran
+            result[f"{top}_over_{bottom}"] = sps[top] / sps[bottom]
     result["network"] = experiment.topology.counts()
     if "netaif" not in which:
         return result
-    result["netaif_over_env"] = result["netaif_physics_steps_per_s"] / result["env_physics_steps_per_s"]
-    if "law" in which:
-        result["law_over_env"] = result["law_physics_steps_per_s"] / result["env_physics_steps_per_s"]
-        result["netaif_over_law"] = result["netaif_physics_steps_per_s"] / result["law_physics_steps_per_s"]
-    result["netaif_over_bare"] = result["netaif_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
-    if "replay" in which:
-        result["replay_over_bare"] = result["replay_physics_steps_per_s"] / result["bare_physics_steps_per_s"]
-        result["netaif_over_replay"] = result["netaif_physics_steps_per_s"] / result["replay_physics_steps_per_s"]
     flops_total = metrics.compiled_flops(programs["netaif"][0]) / n_envs
     result["flops_per_iteration"] = {
         "netaif_loop": flops_total,
@@ -166,7 +185,7 @@ def main(argv=None) -> int:
     parser.add_argument("--deviation", type=float, default=0.75)
     parser.add_argument("--out", default=None)
     parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"],
-                        help="programs to time: bare, env, law, netaif, replay")
+                        help="programs to time: bare, env, law, netaif, replay, bare_fixed, replay_fixed")
     args = parser.parse_args(argv)
     runtime.configure()
     import jax
@@ -176,16 +195,9 @@ def main(argv=None) -> int:
         row = bench_size(n, args.iterations, args.repeats, args.shape, args.case, args.deviation,
                          tuple(args.which))
         rows.append(row)
-        line = f"envs {n:>6}: bare {row['bare_physics_steps_per_s']:>12,.0f}  env {row['env_physics_steps_per_s']:>12,.0f}"
-        if "netaif" in args.which:
-            line += f"  netaif {row['netaif_physics_steps_per_s']:>12,.0f}"
-        line += f" physics steps/s | env/bare {row['env_over_bare']:.3f}"
-        if "netaif" in args.which:
-            line += f"  netaif/env {row['netaif_over_env']:.3f}  netaif/bare {row['netaif_over_bare']:.3f}"
-        if "law_over_env" in row:
-            line += f"  law/env {row['law_over_env']:.3f}  netaif/law {row['netaif_over_law']:.3f}"
-        if "netaif_over_replay" in row:
-            line += f"  replay/bare {row['replay_over_bare']:.3f}  netaif/replay {row['netaif_over_replay']:.3f}"
+        line = f"envs {n:>6}: " + "  ".join(f"{name} {row[f'{name}_physics_steps_per_s']:,.0f}" for name in args.which)
+        line += " physics steps/s | " + "  ".join(f"{k.replace('_over_', '/')} {v:.3f}" for k, v in row.items()
+                                                   if "_over_" in k)
         print(line, flush=True)
     report = {"device": jax.devices()[0].device_kind, "platform": jax.devices()[0].platform,
               "jax": jax.__version__, "mujoco": mujoco.__version__,
