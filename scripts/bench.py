@@ -145,21 +145,21 @@ def render(report: dict) -> str:
              f"{env['device']} ({env['platform']}, {env['device_count']} device(s)), {env['date']}, commit "
              f"{env['commit']}, jax {v.get('jax')}, mujoco {v.get('mujoco')}, mujoco-mjx {v.get('mujoco-mjx', '?')}, "
              f"brax {v.get('brax', '?')}. Command: `{report['command']}`. Scene: mixed shapes, case A at 0.75, "
-             "default network. Physics steps/s (2 per env step); best of "
-             f"{report['settings']['repeats']} timed runs of {report['settings']['iterations']} iterations, "
-             "all programs of a row in one process.", "",
-             "| envs | bare `mjx.step` (idle arm) | bare, NetAIF's commands replayed | env | law + env | NetAIF loop "
+             "default network. Physics steps/s (2 per env step), the best of the timed runs after a warm-up "
+             "(runs x iterations per row); all programs of a row in one process.", "",
+             "| envs | runs x iterations | bare `mjx.step` (idle arm) | bare, NetAIF's commands replayed | env | law + env | NetAIF loop "
              "| env / bare | NetAIF / bare | NetAIF / replayed | NetAIF / env "
              "| compile bare / env / law / NetAIF / replay (s) | peak memory per env |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
+             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
     for row in report["loop"]:
         if "skipped" in row:
-            lines.append(f"| {row['envs']:,} | skipped: {row['skipped']} | | | | | | | | | | |")
+            lines.append(f"| {row['envs']:,} | | skipped: {row['skipped']} | | | | | | | | | | |")
             continue
         c = row["compile_s"]
         mem = row.get("peak_bytes_per_env")
+        settings = row.get("settings", report["settings"])
         lines.append(
-            f"| {row['envs']:,} | {_fmt(row.get('bare_physics_steps_per_s'))} "
+            f"| {row['envs']:,} | {settings['repeats']} x {row['iterations']} | {_fmt(row.get('bare_physics_steps_per_s'))} "
             f"| {_fmt(row.get('replay_physics_steps_per_s'))} | {_fmt(row.get('env_physics_steps_per_s'))} "
             f"| {_fmt(row.get('law_physics_steps_per_s'))} | {_fmt(row.get('netaif_physics_steps_per_s'))} "
             f"| {_fmt(row.get('env_over_bare'), 3)} | {_fmt(row.get('netaif_over_bare'), 3)} "
@@ -254,8 +254,16 @@ def main(argv=None) -> int:
     parser.add_argument("--markdown", default=os.path.join(ROOT, "BENCHMARKS.md"),
                         help="file to render into ('' for none)")
     parser.add_argument("--plots", default=os.path.join(ROOT, "docs"), help="folder for the PNGs ('' for none)")
+    parser.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                        help="no runs: merge BENCHMARKS.json files of one device (e.g. sizes run in separate "
+                             "calls), later files winning per batch size, then write --out, --markdown, --plots")
+    parser.add_argument("--commit", default=None, help="with --merge: the commit the runs used (when the "
+                                                       "device's copied git metadata is stale)")
     parser.add_argument("--_size", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.merge:
+        report = merge([json.load(open(path)) for path in args.merge], commit=args.commit)
+        return write_report(report, args.out, args.markdown, args.plots)
     if args._size is not None:
         args.size = args._size
         return _size_worker(args)
@@ -301,15 +309,42 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         report[part] = fn()
         print(f"{part}: {time.perf_counter() - t:.0f} s", flush=True)
-    stem = "bench_" + report["environment"]["device"].lower().replace(" ", "_")
-    report["plots"] = plot(report, args.plots, stem) if args.plots else []
     report["wall_s"] = time.perf_counter() - start
-    with open(args.out, "w") as f:
+    return write_report(report, args.out, args.markdown, args.plots)
+
+
+def write_report(report: dict, out: str, markdown: str, plots: str) -> int:
+    stem = "bench_" + report["environment"]["device"].lower().replace(" ", "_")
+    report["plots"] = plot(report, plots, stem) if plots else []
+    with open(out, "w") as f:
         json.dump(report, f, indent=2, default=float)
-    if args.markdown:
-        write_markdown(args.markdown, render(report))
-    print(f"wrote {args.out} ({report['wall_s']:.0f} s)")
+    if markdown:
+        write_markdown(markdown, render(report))
+    print(f"wrote {out}" + (f" ({report['wall_s']:.0f} s)" if "wall_s" in report else ""))
     return 0
+
+
+def merge(reports: list, commit: str = None) -> dict:
+    """One report from several runs on one kind of device: loop rows by batch size (a later
+    report's row replaces an earlier one's), the other parts from the last report that has them."""
+    devices = {r["environment"]["device"] for r in reports}
+    if len(devices) != 1:
+        raise SystemExit(f"--merge: the reports come from different devices {sorted(devices)}; "
+                         "ratios across cards do not mix, so merge one device's reports at a time")
+    merged = {"command": " ; ".join(r["command"] for r in reports), "environment": dict(reports[-1]["environment"]),
+              "settings": {"merged_from": [dict(r["settings"], command=r["command"]) for r in reports]}, "loop": []}
+    if commit:
+        merged["environment"]["commit"] = commit
+    rows = {}
+    for r in reports:
+        for row in r["loop"]:
+            if "skipped" not in row or row["envs"] not in rows:
+                rows[row["envs"]] = dict(row, settings=r["settings"])
+    merged["loop"] = [rows[n] for n in sorted(rows)]
+    for part in ("ppo", "sweep", "deploy"):
+        found = [r[part] for r in reports if r.get(part)]
+        merged[part] = found[-1] if found else None
+    return merged
 
 
 if __name__ == "__main__":
