@@ -188,7 +188,9 @@ def render(report: dict) -> str:
     deploy = report.get("deploy")
     if deploy:
         s = deploy.get("summary", deploy)
-        lines.append("* CPU deployment step (NumPy, one core): paper-size network "
+        host = deploy.get("host")
+        where = f"one core of the {host['device']} host, {host['date']}" if host else "one core of this device's host"
+        lines.append(f"* CPU deployment step (NumPy, {where}): paper-size network "
                      f"{_fmt(s.get('paper_size_network_median_us'), 1)} us, whole controller "
                      f"{_fmt(s.get('paper_size_controller_median_us'), 1)} us (medians).")
     for name in report.get("plots", []):
@@ -209,6 +211,11 @@ def write_markdown(path: str, section: str) -> None:
         f.write(text)
 
 
+PLOT_LABELS = {"bare": "bare mjx.step, idle arm", "replay": "bare mjx.step, NetAIF's commands",
+               "env": "env wrapper", "law": "control law + env", "netaif": "NetAIF loop",
+               "bare_fixed": "bare, idle, solver exit off", "replay_fixed": "bare, NetAIF's commands, exit off"}
+
+
 def plot(report: dict, out_dir: str, stem: str) -> list:
     import matplotlib
     matplotlib.use("Agg")
@@ -220,18 +227,18 @@ def plot(report: dict, out_dir: str, stem: str) -> list:
     envs_axis = [r["envs"] for r in rows]
     for kind, ylabel in (("throughput", "physics steps / s"), ("cost", "us per env step")):
         fig, ax = plt.subplots(figsize=(6, 4))
-        for program in ("bare", "replay", "env", "law", "netaif"):
+        for program, label in PLOT_LABELS.items():
             key = f"{program}_physics_steps_per_s"
             if all(key in r for r in rows):
                 sps = [r[key] for r in rows]
                 y = sps if kind == "throughput" else [2e6 / s for s in sps]  # 2 physics steps per env step
-                ax.plot(envs_axis, y, marker="o", label=program)
+                ax.plot(envs_axis, y, marker="o", label=label, linestyle="--" if program.endswith("_fixed") else "-")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_xlabel("envs")
         ax.set_ylabel(ylabel)
         ax.set_title(f"{report['environment']['device']}: {kind}")
-        ax.legend()
+        ax.legend(fontsize=8)
         name = os.path.join(out_dir, f"{stem}_{kind}.png")
         fig.savefig(name, dpi=120, bbox_inches="tight")
         plt.close(fig)
@@ -327,11 +334,14 @@ def write_report(report: dict, out: str, markdown: str, plots: str) -> int:
 def merge(reports: list, commit: str = None) -> dict:
     """One report from several runs on one kind of device: loop rows by batch size (a later
     report's row replaces an earlier one's), the other parts from the last report that has them."""
-    devices = {r["environment"]["device"] for r in reports}
+    # The deployment latency is the host CPU's, whatever the accelerator: a report holding only
+    # that part may come from another machine (its host is rendered with it).
+    gpu_bound = [r for r in reports if r.get("loop") or r.get("ppo") or r.get("sweep")] or reports
+    devices = {r["environment"]["device"] for r in gpu_bound}
     if len(devices) != 1:
         raise SystemExit(f"--merge: the reports come from different devices {sorted(devices)}; "
                          "ratios across cards do not mix, so merge one device's reports at a time")
-    merged = {"command": " ; ".join(r["command"] for r in reports), "environment": dict(reports[-1]["environment"]),
+    merged = {"command": " ; ".join(r["command"] for r in reports), "environment": dict(gpu_bound[-1]["environment"]),
               "settings": {"merged_from": [dict(r["settings"], command=r["command"]) for r in reports]}, "loop": []}
     if commit:
         merged["environment"]["commit"] = commit
@@ -344,6 +354,9 @@ def merge(reports: list, commit: str = None) -> dict:
     for part in ("ppo", "sweep", "deploy"):
         found = [r[part] for r in reports if r.get(part)]
         merged[part] = found[-1] if found else None
+    deploy_from = [r for r in reports if r.get("deploy")]
+    if deploy_from and deploy_from[-1] not in gpu_bound:
+        merged["deploy"] = dict(merged["deploy"], host=deploy_from[-1]["environment"])
     return merged
 
 
