@@ -33,6 +33,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
+from bench_netaif import PROGRAMS  # noqa: E402  (the loop row's programs)
+
 BEGIN, END = "<!-- bench.py:begin -->", "<!-- bench.py:end -->"
 PARTS = ("loop", "ppo", "sweep", "deploy")
 
@@ -250,7 +252,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 4096, 16384, 65536])
     parser.add_argument("--only", nargs="+", choices=PARTS, default=list(PARTS))
-    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"])
+    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"],
+                        choices=PROGRAMS,
+                        help="programs of each loop row (scripts/bench_netaif.py's docstring says what each is)")
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--time-budget-s", type=float, default=540.0,

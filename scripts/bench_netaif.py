@@ -31,6 +31,8 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 from netaif_jax import runtime  # noqa: E402
 
+PROGRAMS = ("bare", "env", "law", "netaif", "replay", "bare_fixed", "replay_fixed")
+
 
 def _time(fn, *args, repeats: int) -> float:
     import jax
@@ -184,8 +186,8 @@ def main(argv=None) -> int:
     parser.add_argument("--case", default="A")
     parser.add_argument("--deviation", type=float, default=0.75)
     parser.add_argument("--out", default=None)
-    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"],
-                        help="programs to time: bare, env, law, netaif, replay, bare_fixed, replay_fixed")
+    parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"], choices=PROGRAMS,
+                        help="programs to time (see above)")
     args = parser.parse_args(argv)
     runtime.configure()
     import jax
