@@ -172,8 +172,8 @@ def render(report: dict) -> str:
     lines.append("")
     fixed = [r for r in report["loop"] if "replay_fixed_over_bare_fixed" in r]
     if fixed:
-        lines.append("* The solver's early exit, turned off (`opt.tolerance = 0`, every physics step runs all its "
-                     "solver and line-search iterations): " + "; ".join(
+        lines.append("* The solver's early exit, turned off (`opt.tolerance = 0`: the solver and its line search no "
+                     "longer stop on convergence, so they run to their iteration limits): " + "; ".join(
                          f"{r['envs']:,} envs: idle {_fmt(r['bare_fixed_physics_steps_per_s'])}, NetAIF's commands "
                          f"replayed {_fmt(r['replay_fixed_physics_steps_per_s'])} physics steps/s "
                          f"(replayed / idle {r['replay_fixed_over_bare_fixed']:.3f}, against "

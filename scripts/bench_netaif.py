@@ -105,7 +105,7 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
         return jax.lax.scan(one, data, ctrl_sequence)[0]
 
     # Why replay costs more than idle physics: with the solver's early exit turned off
-    # (opt.tolerance = 0: every step runs all `iterations` solver and line-search iterations),
+    # (opt.tolerance = 0: no stop on convergence, so solver and line search run to their limits),
     # idle and replayed physics should cost the same if the exit is the whole difference.
     fixed_models = models.replace(opt=models.opt.replace(tolerance=jnp.zeros_like(models.opt.tolerance)))
 
