@@ -22,6 +22,7 @@ hold on a noisy machine. Also reports XLA's FLOP estimates per iteration (pre-fu
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
@@ -69,9 +70,9 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     compile_s["init"] = time.perf_counter() - start
     models, in_axes = experiment.models(carry.model_keys, carry.shape_ids)  # eager: in_axes must stay Python ints
 
-    def bare(data):
+    def bare(data, physics=models):
         step = jax.vmap(mjx.step, in_axes=(in_axes, 0))
-        return jax.lax.scan(lambda d, _: (step(models, d), None), data, None, length=iterations * n_sub)[0]
+        return jax.lax.scan(lambda d, _: (step(physics, d), None), data, None, length=iterations * n_sub)[0]
 
     def env_only(state):
         step = jax.vmap(env.step_with, in_axes=(in_axes, 0, 0))
@@ -96,12 +97,12 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
             return c, c.env_state.pipeline_state.ctrl
         return jax.lax.scan(one, carry, None, length=iterations)[1]              # [iterations, B, nu]
 
-    def replay(data, ctrl_sequence):
+    def replay(data, ctrl_sequence, physics=models):
         step = jax.vmap(mjx.step, in_axes=(in_axes, 0))
 
         def one(d, ctrl):
             d = d.replace(ctrl=ctrl)
-            return jax.lax.fori_loop(0, n_sub, lambda _, x: step(models, x), d), None
+            return jax.lax.fori_loop(0, n_sub, lambda _, x: step(physics, x), d), None
         return jax.lax.scan(one, data, ctrl_sequence)[0]
 
     # Why replay costs more than idle physics: with the solver's early exit turned off
@@ -109,17 +110,8 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     # idle and replayed physics should cost the same if the exit is the whole difference.
     fixed_models = models.replace(opt=models.opt.replace(tolerance=jnp.zeros_like(models.opt.tolerance)))
 
-    def bare_fixed(data):
-        step = jax.vmap(mjx.step, in_axes=(in_axes, 0))
-        return jax.lax.scan(lambda d, _: (step(fixed_models, d), None), data, None, length=iterations * n_sub)[0]
-
-    def replay_fixed(data, ctrl_sequence):
-        step = jax.vmap(mjx.step, in_axes=(in_axes, 0))
-
-        def one(d, ctrl):
-            d = d.replace(ctrl=ctrl)
-            return jax.lax.fori_loop(0, n_sub, lambda _, x: step(fixed_models, x), d), None
-        return jax.lax.scan(one, data, ctrl_sequence)[0]
+    bare_fixed = functools.partial(bare, physics=fixed_models)
+    replay_fixed = functools.partial(replay, physics=fixed_models)
 
     ctrl_sequence = jax.jit(record_ctrl)(params, carry) if {"replay", "replay_fixed"} & set(which) else None
     programs = {}
