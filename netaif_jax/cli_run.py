@@ -143,6 +143,9 @@ def cmd_run(args) -> int:
         "iterations_to_convergence": result["iterations_to_convergence"],
         "resets_total": result["resets_total"],
         "failed": result["failed"],
+        "failure_class": [metrics.FAILURE_CLASSES[i] for i in result["failure_class"]],
+        "grasp_lost_at": result["grasp_lost_at"],
+        "max_error_deg": result["max_error_deg"],
     })
     per_env.to_parquet(os.path.join(args.out, "per_env.parquet"), index=False)
     if args.json:
@@ -163,13 +166,16 @@ def format_table(summary: dict) -> str:
 def format_rows(summary: dict) -> str:
     """The per-shape result table every method prints at the end of a run."""
     rows = [("all", summary)] + list(summary.get("per_shape", {}).items())
+    from netaif_jax import metrics
+    failures = [name for name in metrics.FAILURE_CLASSES[1:] if "failure_classes" in summary]
     lines = [f"{'shape':<9}{'envs':>6}{'median err':>12}{'p95 err':>10}{'accuracy':>10}"
-             f"{'converged':>11}{'iters (median)':>16}"]
+             f"{'converged':>11}{'iters (median)':>16}" + "".join(f"{name:>17}" for name in failures)]
     for name, s in rows:
         it = s["iterations_to_convergence"]["median"]
         lines.append(f"{name:<9}{s['envs']:>6}{s['final_error_deg']['median']:>11.3f}°"
                      f"{s['final_error_deg']['p95']:>9.3f}°{s['accuracy_pct']:>9.2f}%"
-                     f"{100 * s['converged_fraction']:>10.1f}%{('-' if it is None else f'{it:.0f}'):>16}")
+                     f"{100 * s['converged_fraction']:>10.1f}%{('-' if it is None else f'{it:.0f}'):>16}"
+                     + "".join(f"{100 * s['failure_classes'][f]:>17.1f}%" for f in failures))
     return "\n".join(lines)
 
 

@@ -54,6 +54,10 @@ class NetworkConfig(_Config):
       essential_interval iterations, if |error| has not shrunk by essential_shrink and is
       still above essential_floor: "network" redraws every weight; "channel" redraws the
       weights leaving that error input and entering the matching output.
+    essential_patience: how many essential tests in a row a channel (or, for "network", the
+      whole error) must fail before its weights are redrawn. 1 is Ashby's immediate step;
+      more lets a configuration that already holds its errors near their floor ride out a
+      test or two of contact noise instead of being thrown away.
     """
 
     # Defaults: the best of the first option scan on an H200 (docs/explore_options_v1_h200.json):
@@ -75,6 +79,7 @@ class NetworkConfig(_Config):
     essential_interval: int = 40
     essential_shrink: float = 0.1
     essential_floor: float = 0.01            # errors below this count as fine (control-law units)
+    essential_patience: int = 1              # failed tests in a row before a redraw
 
     def __post_init__(self):
         if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:
@@ -108,8 +113,9 @@ class NetworkConfig(_Config):
         check_range("network.hidden_clip", self.hidden_clip, 0.0)
         check_choice("network.essential_test", self.essential_test, ESSENTIAL_TESTS)
         check_positive_int("network.essential_interval", self.essential_interval)
-        check_range("network.essential_shrink", self.essential_shrink, 0.0, 1.0)
+        check_range("network.essential_shrink", self.essential_shrink, -1.0, 1.0)
         check_range("network.essential_floor", self.essential_floor, 0.0)
+        check_positive_int("network.essential_patience", self.essential_patience)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,6 +155,7 @@ class RunConfig(_Config):
     iterations: int = 2000
     seed: int = 0
     tolerance_deg: float = 0.5        # converged: inside this error, and staying there
+    grasp_lost_m: float = 0.02        # failure class "grasp_lost": grip site this far from the handle
     chunk: int = 100                  # iterations per compiled call (progress bar granularity)
     trace_every: int = 20             # keep every n-th iteration of the error trace (0: none)
     devices: int = 0                  # shard envs over this many local devices (0: all there are)
@@ -161,6 +168,7 @@ class RunConfig(_Config):
         check_positive_int("iterations", self.iterations)
         check_positive_int("seed", self.seed, minimum=0)
         check_range("tolerance_deg", self.tolerance_deg, 0.0, low_inclusive=False)
+        check_range("grasp_lost_m", self.grasp_lost_m, 0.0, 0.5, low_inclusive=False)
         check_positive_int("chunk", self.chunk)
         if self.iterations % min(self.chunk, self.iterations):
             fail("chunk", self.chunk, f"must divide iterations={self.iterations} (one compiled chunk program)")

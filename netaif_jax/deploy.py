@@ -160,6 +160,8 @@ class Network:
         self.output_gain, self.hidden_clip = f32(o["output_gain"]), f32(o["hidden_clip"])
         self.test_interval, self.essential_interval = int(o["test_interval"]), int(o["essential_interval"])
         self.essential_shrink, self.essential_floor = f32(o["essential_shrink"]), f32(o["essential_floor"])
+        # Added after format 1 shipped: files without it mean Ashby's immediate step (1).
+        self.essential_patience = int(o.get("essential_patience", 1))
         self.src = tensors["edge_src"].astype(np.intp)
         self.dst = tensors["edge_dst"].astype(np.intp)
         n_forward = int(np.sum(self.dst < self.n_hidden))  # edges into hidden nodes come first
@@ -181,6 +183,8 @@ class Network:
         self.exported_positions = zeros_if_empty(tensors["positions"].astype(np.int32))
         self.table = tensors["uniselector_table"].astype(np.float32)
         self.exported = {k: tensors[f"exported_{k}"] for k in ("hidden", "output", "essential_reference")}
+        self.exported["essential_strikes"] = tensors.get(
+            "exported_essential_strikes", np.zeros(self.n_inputs, np.int32)).astype(np.int32)
         self.exported["refractory"] = zeros_if_empty(tensors["exported_refractory"].astype(np.int32))
         self.exported_iteration = int(manifest.get("exported_iteration", 0))
         self.rng = np.random.default_rng(seed)
@@ -203,12 +207,14 @@ class Network:
             self.hidden = self.exported["hidden"].astype(np.float32).copy()
             self.output = self.exported["output"].astype(np.float32).copy()
             self.reference = self.exported["essential_reference"].astype(np.float32).copy()
+            self.strikes = self.exported["essential_strikes"].copy()
             self.refractory = self.exported["refractory"].astype(np.int32).copy()
             self.iteration = self.exported_iteration
         else:
             self.hidden = np.zeros(self.n_hidden, np.float32)
             self.output = np.zeros(self.n_outputs, np.float32)
             self.reference = np.zeros(self.n_inputs, np.float32)
+            self.strikes = np.zeros(self.n_inputs, np.int32)
             self.refractory = np.zeros(self.n_edges, np.int32)
             self.iteration = 0
         self.resets_total = 0
@@ -293,190 +299,13 @@ class Network:
         self.reference = magnitude.copy()
         if self.essential_test == "network":
             norm = np.linalg.norm(inputs)
-            bad_all = (norm > self.essential_floor) & (norm > keep * np.linalg.norm(reference))
-            return none | bool(bad_all)
-        bad = (magnitude > self.essential_floor) & (magnitude > keep * reference)
+            failed = np.full(self.n_inputs, (norm > self.essential_floor) & (norm > keep * np.linalg.norm(reference)))
+        else:
+            failed = (magnitude > self.essential_floor) & (magnitude > keep * reference)
+        self.strikes = np.where(failed, self.strikes + 1, 0).astype(np.int32)
+        bad = self.strikes >= self.essential_patience
+        self.strikes[bad] = 0
+        if self.essential_test == "network":
+            return none | bool(bad[0])
         bad_padded = np.append(bad, False)  # index -1: edges no channel owns
         return bad_padded[self.edge_input_channel] | bad_padded[self.edge_output_channel]
-
-
-# ----- the task control law --------------------------------------------------------------------
-class Kinematics:
-    """Forward kinematics of the arm's hinge chain and the grip-site Jacobian [6, n_joints].
-
-    MuJoCo's convention (body frame = parent * (pos, quat), then the hinge turns about its
-    axis through its anchor). Each joint's transform is P + sin(q) Q + (1 - cos(q)) R with
-    4x4 constants (fixed bodies folded in), so a step costs ~25 small NumPy operations.
-    """
-
-    def __init__(self, spec: dict):
-        fixed = np.eye(4)
-        p_list, q_list, r_list, axes, anchors, q0 = [], [], [], [], [], []
-        for body in spec["bodies"]:  # root to tip; each with at most one hinge joint
-            frame = np.eye(4)
-            frame[:3, :3] = _quat_to_mat(np.asarray(body["quat"], float))
-            frame[:3, 3] = body["pos"]
-            fixed = fixed @ frame
-            joint = body.get("joint")
-            if joint is None:
-                continue
-            axis = np.asarray(joint["axis"], float)
-            axis = axis / np.linalg.norm(axis)
-            jpos = np.asarray(joint["pos"], float)
-            to_anchor, from_anchor, k4 = np.eye(4), np.eye(4), np.zeros((4, 4))
-            to_anchor[:3, 3], from_anchor[:3, 3] = jpos, -jpos
-            k4[:3, :3] = [[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]
-            m = fixed @ to_anchor
-            p_list.append(m @ from_anchor)
-            q_list.append(m @ k4 @ from_anchor)
-            r_list.append(m @ k4 @ k4 @ from_anchor)
-            axes.append(axis)
-            anchors.append(np.append(jpos, 1.0))
-            q0.append(float(joint.get("qpos0", 0.0)))
-            fixed = np.eye(4)
-        self.n_joints = len(axes)
-        self.p, self.q, self.r = np.array(p_list), np.array(q_list), np.array(r_list)   # [n, 4, 4]
-        self.axes = np.array(axes)[:, :, None]                                         # [n, 3, 1]
-        self.anchors = np.array(anchors)[:, :, None]                                   # [n, 4, 1]
-        self.qpos0 = np.array(q0)
-        self.site = fixed @ np.append(np.asarray(spec["site_pos"], float), 1.0)       # in the last joint's frame
-        self._frames = np.empty((self.n_joints, 4, 4))
-
-    def site_jacobian(self, qpos: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-        """(Jacobian [6, n] rows linear m/rad then angular, site position [3]) at joint angles qpos."""
-        angle = np.asarray(qpos, float) - self.qpos0
-        local = self.p + np.sin(angle)[:, None, None] * self.q + (1.0 - np.cos(angle))[:, None, None] * self.r
-        frames = self._frames
-        frames[0] = local[0]
-        for k in range(1, self.n_joints):
-            np.matmul(frames[k - 1], local[k], out=frames[k])
-        axes = (frames[:, :3, :3] @ self.axes)[:, :, 0]          # [n, 3] world joint axes
-        site = frames[-1, :3] @ self.site
-        lever = site - (frames[:, :3] @ self.anchors)[:, :, 0]
-        jacobian = np.empty((6, self.n_joints))
-        jacobian[:3] = (axes[:, _YZX] * lever[:, _ZXY] - axes[:, _ZXY] * lever[:, _YZX]).T  # axis x lever
-        jacobian[3:] = axes.T
-        return jacobian, site
-
-
-_YZX, _ZXY = np.array([1, 2, 0]), np.array([2, 0, 1])
-
-
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-class TurnLaw:
-    """control_laws.turn_error on the flat observation: [dq_1..dq_6, gripper] (desired - current)."""
-
-    def __init__(self, manifest: dict):
-        law = manifest["control_law"]
-        if law["task"] != "turn":
-            raise ArtifactError(f"control_law.task {law['task']!r}: this runtime implements 'turn' only")
-        self.angle_gain, self.position_gain = float(law["angle_gain"]), float(law["position_gain"])
-        self.damping, self.gripper_gain = float(law["damping"]), float(law["gripper_gain"])
-        self.kinematics = Kinematics(manifest["kinematics"])
-        self.slices, start = {}, 0
-        for name, size in manifest["observation"]["fields"]:
-            self.slices[name] = slice(start, start + size)
-            start += size
-        self.observation_size = start
-        self.damping_eye = self.damping ** 2 * np.eye(6)
-
-    def error(self, observation: np.ndarray, finger_target_m: float) -> np.ndarray:
-        obs = np.asarray(observation, float)
-        if obs.shape != (self.observation_size,):
-            raise ValueError(f"observation must have shape ({self.observation_size},), got {obs.shape}")
-        s = self.slices
-        axis = obs[s["observed_valve_axis"]]
-        angle_error = obs[s["target_angle_rad"]][0] - obs[s["observed_valve_angle_rad"]][0]
-        twist = self.angle_gain * angle_error * axis
-        position_error = obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]
-        tool = obs[s["grip_axis"]]
-        alignment = tool[_ZXY] * axis[_YZX] - tool[_YZX] * axis[_ZXY]   # tool x (-axis)
-        jacobian, _ = self.kinematics.site_jacobian(obs[s["arm_qpos_rad"]])
-        task_error = np.concatenate([self.position_gain * position_error, alignment + twist])
-        dq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + self.damping_eye, task_error)
-        gripper = self.gripper_gain * (0.0 - finger_target_m)
-        return np.append(dq, gripper).astype(np.float32)
-
-
-# ----- the controller --------------------------------------------------------------------------
-class Controller:
-    """Observation in, motor command out, at a fixed control rate; keeps its hidden state.
-
-    The motor command [7] in [-1, 1] is what the env's action is: joint-target deltas of
-    action.arm_target_delta_rad_per_unit rad per unit, and a gripper opening delta.
-    """
-
-    def __init__(self, manifest: dict, tensors: Dict[str, np.ndarray], seed: int = 0):
-        self.manifest = manifest
-        self.network = Network(manifest, tensors, seed)
-        self.law = TurnLaw(manifest)
-        action = manifest["action"]
-        self.finger_delta_m = float(action["finger_target_delta_m_per_unit"])
-        self.finger_low, self.finger_high = (float(v) for v in action["finger_target_range_m"])
-        self.initial_finger_target_m = float(action["initial_finger_target_m"])
-        self.control_dt_s = float(manifest["control_dt_s"])
-        self.reset()
-
-    @classmethod
-    def load(cls, path: str, seed: int = 0) -> "Controller":
-        """Reads and verifies a controller file (raises ArtifactError naming what is wrong)."""
-        manifest, tensors = read_artifact(path)
-        return cls(manifest, tensors, seed)
-
-    def reset(self, from_export: bool = False, seed: Optional[int] = None,
-              finger_target_m: Optional[float] = None) -> None:
-        """A new episode: trained weights, zero signals (from_export: the exported state)."""
-        self.network.reset(from_export=from_export, seed=seed)
-        self.finger_target_m = self.initial_finger_target_m if finger_target_m is None else finger_target_m
-
-    def error(self, observation: np.ndarray) -> np.ndarray:
-        """The control law's prediction error [7] for this observation."""
-        return self.law.error(observation, self.finger_target_m)
-
-    def step(self, observation: np.ndarray) -> np.ndarray:
-        """One control step: observation [45] -> motor command [7]."""
-        command = self.network.step(self.error(observation))
-        self._track(command)
-        return command
-
-    def step_error(self, error: np.ndarray, candidates=None) -> np.ndarray:
-        """One control step on a given error vector (the network alone); candidates as Network.step."""
-        command = self.network.step(error, candidates)
-        self._track(command)
-        return command
-
-    def _track(self, command: np.ndarray) -> None:
-        # The gripper error needs the commanded opening, which the observation lacks:
-        # integrate our own commands the way the robot does (clip to [-1, 1], then the range).
-        delta = self.finger_delta_m * min(max(float(command[6]), -1.0), 1.0)
-        self.finger_target_m = min(max(self.finger_target_m + delta, self.finger_low), self.finger_high)
-
-    def run(self, sense: Callable[[], np.ndarray], act: Callable[[np.ndarray], None], steps: int,
-            rate_hz: Optional[float] = None) -> dict:
-        """Drives a robot at a fixed rate: sense -> step -> act every 1/rate_hz s (default: control_dt_s).
-
-        Sleeps to each deadline; a step that overruns its period starts the next at once.
-        Returns {'steps', 'overruns', 'step_latency_s' [steps]}.
-        """
-        period = 1.0 / rate_hz if rate_hz else self.control_dt_s
-        latency = np.zeros(steps)
-        overruns = 0
-        deadline = time.perf_counter()
-        for k in range(steps):
-            start = time.perf_counter()
-            act(self.step(sense()))
-            latency[k] = time.perf_counter() - start
-            deadline += period
-            wait = deadline - time.perf_counter()
-            if wait > 0:
-                time.sleep(wait)
-            else:
-                overruns += 1
-                deadline = time.perf_counter()
-        return {"steps": steps, "overruns": overruns, "step_latency_s": latency}

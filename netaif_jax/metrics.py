@@ -10,8 +10,16 @@ from __future__ import annotations
 from typing import Dict
 
 import numpy as np
+from flax import struct
 
 from envs.valve.config import SHAPES
+
+# Why an env that did not converge failed, from its traced state (classify_failures). Order is
+# priority: a blown-up env is "nan" whatever else happened, a lost grasp outranks spinning.
+FAILURE_CLASSES = ("converged", "grasp_lost", "spun", "stalled", "still_converging", "nan")
+SPUN_DEG = 90.0                   # |error| past this, at any iteration: the valve spun away
+PROGRESS_WINDOW_FRACTION = 0.1    # "still converging": the error at least halved over the last
+STILL_CONVERGING_RATIO = 0.5      # tenth of the budget
 
 
 def accuracy_pct(errors_deg: np.ndarray, target_deg: float) -> float:
@@ -26,10 +34,11 @@ def error_summary(errors_deg: np.ndarray) -> Dict[str, float]:
 
 
 def summarize(final_error_deg: np.ndarray, converged: np.ndarray, iterations_to_convergence: np.ndarray,
-              target_deg: float, failed: np.ndarray) -> dict:
-    """The shared result block: error stats, accuracy, converged fraction, iterations to converge."""
+              target_deg: float, failed: np.ndarray, failure_class: np.ndarray = None) -> dict:
+    """The shared result block: error stats, accuracy, converged fraction, iterations to converge,
+    and (given classify_failures' codes) the share of envs in each failure class."""
     converged_iters = iterations_to_convergence[converged]
-    return {
+    out = {
         "envs": int(final_error_deg.shape[0]),
         "final_error_deg": error_summary(final_error_deg),
         "accuracy_pct": accuracy_pct(final_error_deg, target_deg),
@@ -40,6 +49,9 @@ def summarize(final_error_deg: np.ndarray, converged: np.ndarray, iterations_to_
         },
         "failed_fraction": float(np.mean(failed)),
     }
+    if failure_class is not None:
+        out["failure_classes"] = failure_counts(failure_class)
+    return out
 
 
 def by_shape(shape_id: np.ndarray, **arrays) -> Dict[str, dict]:
@@ -55,12 +67,15 @@ def by_shape(shape_id: np.ndarray, **arrays) -> Dict[str, dict]:
 def summarize_by_shape(result: dict, target_deg: float) -> dict:
     """summarize() over all envs plus a 'per_shape' block, from per-env result arrays.
 
-    `result` needs final_error_deg, converged, iterations_to_convergence, failed, shape_id.
+    `result` needs final_error_deg, converged, iterations_to_convergence, failed, shape_id;
+    with failure_class (classify_failures' codes) each block also counts the failure classes.
     """
     keys = ("final_error_deg", "converged", "iterations_to_convergence", "failed")
-    out = summarize(*(result[k] for k in keys[:3]), target_deg, result["failed"])
+    if "failure_class" in result:
+        keys += ("failure_class",)
+    out = summarize(*(result[k] for k in keys[:3]), target_deg, result["failed"], result.get("failure_class"))
     split = by_shape(result["shape_id"], **{k: result[k] for k in keys})
-    out["per_shape"] = {shape: summarize(*(v[k] for k in keys[:3]), target_deg, v["failed"])
+    out["per_shape"] = {shape: summarize(*(v[k] for k in keys[:3]), target_deg, v["failed"], v.get("failure_class"))
                         for shape, v in split.items()}
     return out
 
@@ -82,3 +97,67 @@ def compiled_flops(compiled) -> float:
     if isinstance(analysis, (list, tuple)):
         analysis = analysis[0] if analysis else {}
     return float((analysis or {}).get("flops", 0.0))
+
+
+@struct.dataclass
+class Outcome:
+    """Per-env failure bookkeeping carried through a rollout: a few numbers per env, no trace.
+
+    grasp_lost_at: [B] int32, first iteration the grip site was farther than the run's
+    grasp_lost_m from the handle while the env was meant to hold it (-1: never).
+    max_error_deg: [B] largest |angle error| seen. window_error_deg: [B] |angle error| at the
+    start of the progress window (the last PROGRESS_WINDOW_FRACTION of the budget; +inf before).
+    """
+
+    grasp_lost_at: "np.ndarray"
+    max_error_deg: "np.ndarray"
+    window_error_deg: "np.ndarray"
+
+
+def progress_window_start(iterations: int) -> int:
+    """The iteration whose error "still converging" compares the final error with."""
+    return iterations - max(1, int(round(PROGRESS_WINDOW_FRACTION * iterations)))
+
+
+def init_outcome(n_envs: int) -> Outcome:
+    import jax.numpy as jnp
+    return Outcome(grasp_lost_at=jnp.full(n_envs, -1, jnp.int32), max_error_deg=jnp.zeros(n_envs),
+                   window_error_deg=jnp.full(n_envs, jnp.inf))
+
+
+def update_outcome(outcome: Outcome, error_deg, grip_distance_m, holds_grasp, iteration,
+                   window_start: int, grasp_lost_m: float) -> Outcome:
+    """One iteration's update (jax; any batch shape). iteration: the count after this step."""
+    import jax.numpy as jnp
+    lost_now = holds_grasp & (grip_distance_m > grasp_lost_m) & (outcome.grasp_lost_at < 0)
+    return Outcome(
+        grasp_lost_at=jnp.where(lost_now, iteration, outcome.grasp_lost_at).astype(jnp.int32),
+        max_error_deg=jnp.maximum(outcome.max_error_deg, error_deg),
+        window_error_deg=jnp.where(iteration == window_start, error_deg, outcome.window_error_deg))
+
+
+def classify_failures(final_error_deg, converged, failed, grasp_lost_at, max_error_deg,
+                      window_error_deg) -> np.ndarray:
+    """Index into FAILURE_CLASSES per env (numpy [B] arrays in, int8 [B] out).
+
+    nan: the physics blew up or an action was non-finite (the env froze itself);
+    grasp_lost: the grip left the handle (Outcome.grasp_lost_at); spun: |error| passed
+    SPUN_DEG; still_converging: the error at least halved over the progress window;
+    stalled: everything else (grasp held, within SPUN_DEG, not inside tolerance).
+    """
+    final = np.abs(np.asarray(final_error_deg, float))
+    code = np.full(final.shape, FAILURE_CLASSES.index("stalled"), np.int8)
+    still = final <= STILL_CONVERGING_RATIO * np.asarray(window_error_deg, float)
+    code[still] = FAILURE_CLASSES.index("still_converging")
+    code[np.asarray(max_error_deg) > SPUN_DEG] = FAILURE_CLASSES.index("spun")
+    code[np.asarray(grasp_lost_at) >= 0] = FAILURE_CLASSES.index("grasp_lost")
+    code[np.asarray(failed, bool)] = FAILURE_CLASSES.index("nan")
+    code[np.asarray(converged, bool)] = FAILURE_CLASSES.index("converged")
+    return code
+
+
+def failure_counts(classes: np.ndarray) -> Dict[str, float]:
+    """Share of envs in each FAILURE_CLASSES entry (fractions that sum to 1)."""
+    classes = np.asarray(classes)
+    n = max(classes.size, 1)
+    return {name: float(np.sum(classes == i)) / n for i, name in enumerate(FAILURE_CLASSES)}

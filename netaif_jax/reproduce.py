@@ -202,7 +202,7 @@ def grid_experiment_class():
     import jax
     import jax.numpy as jnp
     from envs.valve import randomization
-    from netaif_jax import network, rollout
+    from netaif_jax import metrics, network, rollout
 
     class GridExperiment(rollout.Experiment):
         def grid_models(self, model_keys, shape_ids, case_ids, deviations):
@@ -225,7 +225,7 @@ def grid_experiment_class():
                 params, jax.random.split(net_key, n), self.choices)
             carry = rollout.Carry(env_state=env_state, net_state=net_state,
                                   law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
-                                  model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
+                                  outcome=metrics.init_outcome(n), model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
                                   law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
             return params, carry
 
@@ -308,9 +308,11 @@ class NetaifGrid:
         last_outside = np.asarray(carry.last_outside)[:n]
         self.run_s += time.perf_counter() - start
         self.env_iterations += self.batch_envs * self.run.iterations
+        failed = (np.asarray(info["failed"]) > 0)[:n]
         return {"final_error_deg": final, "converged": converged,
                 "iterations_to_convergence": np.where(converged, last_outside + 1, -1),
-                "failed": (np.asarray(info["failed"]) > 0)[:n], "shape_id": np.asarray(carry.shape_ids)[:n],
+                "failed": failed, "shape_id": np.asarray(carry.shape_ids)[:n],
+                **rollout.outcome_arrays(carry, final, converged, failed, n=n),
                 "resets_total": np.asarray(carry.net_state.resets_total)[:n],
                 "error_trace_deg": np.concatenate(traces, 0) if traces else np.zeros((0, n)),
                 "resets_per_chunk": np.stack(resets, 0)}

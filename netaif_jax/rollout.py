@@ -36,6 +36,7 @@ class Carry:
     net_state: network.NetworkState
     law_state: jax.Array          # [B] int32 sub-goal
     last_outside: jax.Array       # [B] int32, last iteration with |error| > tolerance
+    outcome: metrics.Outcome      # [B] per field: failure bookkeeping (grasp lost, max error)
     model_keys: jax.Array         # [B, 2] keys the per-env models are rebuilt from
     shape_ids: jax.Array          # [B] int32 handle shape of each env (so batches can be concatenated)
     law_gains: control_laws.LawGains  # [B] per field: each env's control-law gains (sweeps vary them)
@@ -155,7 +156,7 @@ class Experiment:
             params, jax.random.split(net_key, n), self.choices)
         carry = Carry(env_state=env_state, net_state=net_state,
                       law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
-                      model_keys=model_keys, shape_ids=shape_ids,
+                      outcome=metrics.init_outcome(n), model_keys=model_keys, shape_ids=shape_ids,
                       law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
         return params, carry
 
@@ -187,8 +188,15 @@ class Experiment:
         error_deg = jnp.abs(env_state.info["angle_error_deg"])
         last_outside = metrics.update_last_outside(carry.last_outside, error_deg, net_state.iteration,
                                                    self.run.tolerance_deg)
+        info = env_state.info
+        grip_distance_m = jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"], axis=-1)
+        # The grasp counts once the law is in its last sub-goal (turn: from the start).
+        holds_grasp = law_state == len(control_laws.PHASES) - 1
+        outcome = metrics.update_outcome(carry.outcome, error_deg, grip_distance_m, holds_grasp,
+                                         net_state.iteration, metrics.progress_window_start(self.run.iterations),
+                                         self.run.grasp_lost_m)
         carry = carry.replace(env_state=env_state, net_state=net_state, law_state=law_state,
-                              last_outside=last_outside)
+                              last_outside=last_outside, outcome=outcome)
         return carry, ChunkOutputs(error_deg, net_state.resets_last)
 
     def advance(self, params, carry: Carry, n_iterations: int):
@@ -246,6 +254,16 @@ class Experiment:
         return metrics.compiled_flops(compiled) / self.run.envs
 
 
+def outcome_arrays(carry: Carry, final_error_deg: np.ndarray, converged: np.ndarray,
+                   failed: np.ndarray, to_host=np.asarray, n: Optional[int] = None) -> dict:
+    """Per-env failure class (metrics.FAILURE_CLASSES index), grasp-lost iteration and max error
+    from a final carry, as numpy arrays of the first n envs (default all)."""
+    outcome = jax.tree_util.tree_map(lambda x: to_host(x)[:n], carry.outcome)
+    return {"failure_class": metrics.classify_failures(final_error_deg, converged, failed, outcome.grasp_lost_at,
+                                                       outcome.max_error_deg, outcome.window_error_deg),
+            "grasp_lost_at": outcome.grasp_lost_at, "max_error_deg": outcome.max_error_deg}
+
+
 def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] = None,
                start: Optional[tuple] = None, on_chunk=None):
     """Drives a run chunk by chunk on compiled programs. Returns a dict of numpy results.
@@ -301,13 +319,15 @@ def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] =
     last_outside = to_host(carry.last_outside)
     network_flops = experiment.network_flops_per_iteration(*jax.tree.map(
         lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (params, carry)))
+    failed = to_host(info["failed"]) > 0
     return {
         "final_error_deg": final_error,
         "converged": converged,
         "iterations_to_convergence": np.where(converged, last_outside + 1, -1),
         "resets_total": to_host(carry.net_state.resets_total),
         "resets_per_chunk": np.stack(resets, axis=0) if resets else np.zeros((0, run.envs)),
-        "failed": to_host(info["failed"]) > 0,
+        "failed": failed,
+        **outcome_arrays(carry, final_error, converged, failed, to_host),
         "shape_id": to_host(info["shape_id"]),
         "error_trace_deg": np.concatenate(traces, axis=0) if traces else np.zeros((0, run.envs)),
         "wall_s": wall_s,

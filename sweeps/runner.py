@@ -35,12 +35,19 @@ METRIC_COLUMNS = ("final_error_mean_deg", "final_error_median_deg", "final_error
                   "final_error_max_deg", "accuracy_pct", "converged_fraction",
                   "iterations_to_convergence_median", "iterations_charged_mean", "failed_fraction",
                   "resets_total_mean")
+# Metrics of a configuration's pooled envs rather than a median over its rows:
+# reliability = -(converged share of all its envs) + RELIABILITY_P95_WEIGHT * min(p95 error, 360 deg),
+# so the converged share decides and the p95 error (exact with one env per row, else the p95
+# of the rows' p95s) breaks ties: 1e-5 * 360 stays below one env in 256.
+POOLED_METRICS = ("reliability",)
+RELIABILITY_P95_WEIGHT = 1e-5
 
 
 # ----- objective ------------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class Objective:
-    """Lower is better: median over a configuration's rows (seeds x shapes) of `metric`,
+    """Lower is better: median over a configuration's rows (seeds x shapes) of `metric` (or, for
+    "reliability", POOLED_METRICS' pooled value),
     + iterations_weight x (mean iterations charged / budget; non-converged envs are charged
     the whole budget) + bytes_weight x (network bytes / 1024)."""
 
@@ -49,7 +56,7 @@ class Objective:
     bytes_weight: float = 0.0
 
     def __post_init__(self):
-        check_choice("objective.metric", self.metric, METRIC_COLUMNS)
+        check_choice("objective.metric", self.metric, METRIC_COLUMNS + POOLED_METRICS)
         for name in ("iterations_weight", "bytes_weight"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or value < 0:
@@ -57,9 +64,15 @@ class Objective:
 
     def value(self, rows) -> float:
         """rows: a DataFrame of one configuration's rows."""
-        metric = rows[self.metric].to_numpy(dtype=float)
-        sign = -1.0 if self.metric in ("accuracy_pct", "converged_fraction") else 1.0
-        value = sign * float(np.nanmedian(metric)) if np.isfinite(metric).any() else math.inf
+        if self.metric == "reliability":
+            envs = rows["envs"].to_numpy(dtype=float)
+            converged = float(np.sum(envs * rows["converged_fraction"].to_numpy(dtype=float)) / np.sum(envs))
+            p95 = float(np.percentile(rows["final_error_p95_deg"].to_numpy(dtype=float), 95))
+            value = -converged + RELIABILITY_P95_WEIGHT * min(p95 if np.isfinite(p95) else 360.0, 360.0)
+        else:
+            metric = rows[self.metric].to_numpy(dtype=float)
+            sign = -1.0 if self.metric in ("accuracy_pct", "converged_fraction") else 1.0
+            value = sign * float(np.nanmedian(metric)) if np.isfinite(metric).any() else math.inf
         budget = rows["iterations_run"].to_numpy(dtype=float)
         value += self.iterations_weight * float(np.mean(rows["iterations_charged_mean"] / budget))
         value += self.bytes_weight * float(rows["bytes"].iloc[0]) / 1024.0
@@ -251,11 +264,16 @@ def per_env_results(programs: _Programs, carry, n_trials: int) -> Dict[str, np.n
     error = np.abs(np.asarray(info["angle_error_deg"]))[: n_trials * n].reshape(n_trials, n)
     last_outside = np.asarray(carry.last_outside)[: n_trials * n].reshape(n_trials, n)
     converged = error <= tol
+    failed = (np.asarray(info["failed"]) > 0)[: n_trials * n].reshape(n_trials, n)
+    from netaif_jax import rollout
+    outcome = rollout.outcome_arrays(carry, error.reshape(-1), converged.reshape(-1), failed.reshape(-1),
+                                     n=n_trials * n)
     return {
         "final_error_deg": error,
         "converged": converged,
         "iterations_to_convergence": np.where(converged, last_outside + 1, -1),
-        "failed": (np.asarray(info["failed"]) > 0)[: n_trials * n].reshape(n_trials, n),
+        "failed": failed,
+        "failure_class": outcome["failure_class"].reshape(n_trials, n),
         "resets_total": np.asarray(carry.net_state.resets_total)[: n_trials * n].reshape(n_trials, n),
         "shape_id": np.asarray(carry.shape_ids)[: n_trials * n].reshape(n_trials, n),
     }
@@ -275,7 +293,7 @@ def rows_of(trial: Trial, results: Dict[str, np.ndarray], t: int, iterations_run
         converged = results["converged"][t][keep]
         iters = results["iterations_to_convergence"][t][keep]
         summary = metrics.summarize(error, converged, iters, trial.config.env.target_deg,
-                                    results["failed"][t][keep])
+                                    results["failed"][t][keep], results["failure_class"][t][keep])
         median_iters = summary["iterations_to_convergence"]["median"]
         row = {
             "trial_id": trial.trial_id, "config_id": trial.config_id, "seed": trial.seed, "shape": shape,
@@ -291,6 +309,8 @@ def rows_of(trial: Trial, results: Dict[str, np.ndarray], t: int, iterations_run
             "iterations_charged_mean": float(np.mean(np.where(converged, iters, iterations_run))),
             "failed_fraction": summary["failed_fraction"],
             "resets_total_mean": float(np.mean(results["resets_total"][t][keep])),
+            **{f"{name}_fraction": share for name, share in summary["failure_classes"].items()
+               if name != "converged"},
             "iterations_run": iterations_run, **counts,
             "overrides_json": json.dumps({k: strategies.encode(v) for k, v in trial.overrides.items()}, sort_keys=True),
             "config_json": trial.config.to_json(),
@@ -341,7 +361,7 @@ class Sweep:
         self.process_index, self.process_count = jax.process_index(), jax.process_count()
         self.store = ResultStore(out_dir, self.process_index, self.process_count)
         self.padding = space_padding(space)
-        self.seeds = list(range(space.seeds))
+        self.seeds = space.seed_values
         self.on_batch = on_batch
         self.progress = progress
         self.evaluated_trials = 0
@@ -358,6 +378,7 @@ class Sweep:
     def _manifest(self) -> dict:
         return {"settings": dataclasses.asdict(self.settings), "objective": dataclasses.asdict(self.objective),
                 "space": {"base": dict(self.space.base), "seeds": self.space.seeds,
+                          "first_seed": self.space.first_seed,
                           "parameters": [dataclasses.asdict(p) for p in self.space.parameters]},
                 "padded_hidden": self.padding}
 

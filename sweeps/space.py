@@ -9,7 +9,8 @@ A space file maps RunConfig fields (dotted keys, e.g. `network.threshold`) to on
     {int: [low, high]}               integer drawn uniformly, both ends included
 
 plus optional top-level `base:` (fixed overrides for every trial), `seeds:` (int, seeds
-per configuration) and `objective:` (sweeps.runner.Objective fields: metric,
+per configuration), `first_seed:` (int, default 0: the seeds are first_seed, first_seed + 1,
+...; keep sweep seeds apart from the seeds a result is reported on) and `objective:` (sweeps.runner.Objective fields: metric,
 iterations_weight, bytes_weight). A bare list is shorthand for `grid`. Errors name the file, the key and
 the problem, and every trial's RunConfig is built (and so validated) before any compile.
 """
@@ -50,6 +51,12 @@ class Space:
     base: Mapping[str, Any]
     seeds: int
     objective: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    first_seed: int = 0
+
+    @property
+    def seed_values(self) -> List[int]:
+        """The seeds every configuration runs: first_seed, first_seed + 1, ..."""
+        return list(range(self.first_seed, self.first_seed + self.seeds))
 
     @property
     def grid(self) -> Tuple[Parameter, ...]:
@@ -103,6 +110,9 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
     seeds = data.get("seeds", 1)
     if not isinstance(seeds, int) or isinstance(seeds, bool) or seeds < 1:
         _fail(path, "seeds", f"must be an integer >= 1, got {seeds!r}")
+    first_seed = data.get("first_seed", 0)
+    if not isinstance(first_seed, int) or isinstance(first_seed, bool) or first_seed < 0:
+        _fail(path, "first_seed", f"must be an integer >= 0, got {first_seed!r}")
     for key, value in base.items():
         if key not in known:
             _fail(path, f"base.{key}", "unknown parameter; known: " + ", ".join(sorted(known)))
@@ -114,7 +124,7 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
             _fail(path, f"objective.{key}", "unknown objective field; known: " + ", ".join(objective_fields))
     parameters = []
     for key, spec in data.items():
-        if key in ("base", "seeds", "objective"):
+        if key in ("base", "seeds", "first_seed", "objective"):
             continue
         if key not in known:
             _fail(path, key, "unknown parameter; known: " + ", ".join(sorted(known)))
@@ -145,7 +155,7 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
             for value in values:
                 _check_type(path, key, value, known[key])
         parameters.append(Parameter(key, kind, tuple(values)))
-    space = Space(path, tuple(parameters), base, seeds, objective)
+    space = Space(path, tuple(parameters), base, seeds, objective, first_seed)
     try:
         from sweeps.runner import Objective
         Objective(**objective)

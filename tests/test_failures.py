@@ -1,0 +1,82 @@
+"""Failure classes (metrics.classify_failures): constructed cases, on numbers and on real MJX states.
+
+The real-state cases reuse conftest's shared turn program: random actions fling the arm off
+the handle ("grasp_lost"), zero actions hold it, and a NaN action freezes an env ("nan").
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from netaif_jax import metrics
+from conftest import NAN_ENV, block
+
+F = metrics.FAILURE_CLASSES
+
+
+def classify(final, converged=False, failed=False, lost_at=-1, max_error=None, window=np.inf):
+    one = lambda v: np.asarray([v])  # noqa: E731
+    max_error = abs(final) if max_error is None else max_error
+    return F[metrics.classify_failures(one(final), one(converged), one(failed), one(lost_at), one(max_error),
+                                       one(window))[0]]
+
+
+def test_each_class_on_constructed_numbers():
+    assert classify(0.1, converged=True) == "converged"
+    assert classify(0.1, converged=True, lost_at=500) == "converged"  # inside tolerance is inside
+    assert classify(10.0, lost_at=700) == "grasp_lost"
+    assert classify(10.0, max_error=120.0) == "spun"
+    assert classify(10.0, lost_at=700, max_error=120.0) == "grasp_lost"  # the grasp came off first
+    assert classify(3.0, window=3.5) == "stalled"
+    assert classify(3.0, window=8.0) == "still_converging"  # more than halved over the last tenth
+    assert classify(3.0, failed=True, lost_at=10, max_error=200.0) == "nan"
+    counts = metrics.failure_counts(np.array([0, 0, 1, 5]))
+    assert counts["converged"] == 0.5 and counts["grasp_lost"] == 0.25 and counts["nan"] == 0.25
+    assert sum(counts.values()) == 1.0
+
+
+def test_progress_window_is_the_last_tenth():
+    assert metrics.progress_window_start(2000) == 1800
+    assert metrics.progress_window_start(5) == 4
+
+
+def _outcome_of_trajectory(trajectory, failed, grasp_lost_m=0.02):
+    """Feeds a real trajectory's grip distances (from its observations) through update_outcome."""
+    from envs.valve.env import observation_slice
+    obs = np.asarray(trajectory["obs"])                                 # [T, B, 45]
+    grip = obs[..., observation_slice("grip_pos_m")]
+    handle = obs[..., observation_slice("observed_handle_pos_m")]       # no sensor noise here: true
+    distance = np.linalg.norm(grip - handle, axis=-1)                   # [T, B]
+    angle = obs[..., observation_slice("observed_angle_error_rad")][..., 0]
+    n = distance.shape[1]
+    outcome = metrics.init_outcome(n)
+    for t in range(distance.shape[0]):
+        outcome = metrics.update_outcome(outcome, jnp.abs(jnp.degrees(angle[t])), distance[t],
+                                         jnp.ones(n, bool), t + 1, distance.shape[0] - 10, grasp_lost_m)
+    final = np.abs(np.degrees(angle[-1]))
+    return outcome, metrics.classify_failures(final, final <= 0.5, failed, outcome.grasp_lost_at,
+                                              outcome.max_error_deg, outcome.window_error_deg), distance
+
+
+def test_flung_arm_is_grasp_lost_and_a_held_one_is_not(hold_run):
+    actions, (state0, final, trajectory) = hold_run
+    outcome, classes, distance = _outcome_of_trajectory(trajectory, np.asarray(final.info["failed"]) > 0)
+    held = block("default")
+    assert (np.asarray(outcome.grasp_lost_at)[held] == -1).all(), distance[:, held].max(axis=0)
+    assert {F[c] for c in classes[held]} <= {"stalled", "still_converging"}  # grasped, valve never turned
+    flung = np.flatnonzero(distance.max(axis=0) > 0.02)
+    assert flung.size > 0, distance.max(axis=0)  # random actions do pull the gripper off
+    lost_at = np.asarray(outcome.grasp_lost_at)[flung]
+    for env, t in zip(flung, lost_at):
+        assert distance[t - 1, env] > 0.02 and (distance[: t - 1, env] <= 0.02).all()  # the first such iteration
+        if not final.info["failed"][env]:
+            assert F[classes[env]] == "grasp_lost"
+
+
+def test_nan_action_is_class_nan(nan_run):
+    actions, (state0, final, trajectory) = nan_run
+    failed = np.asarray(final.info["failed"]) > 0
+    assert failed[NAN_ENV]
+    _, classes, _ = _outcome_of_trajectory(trajectory, failed)
+    assert F[classes[NAN_ENV]] == "nan"
