@@ -283,6 +283,7 @@ class NetaifGrid:
         """Per-env numpy results of `rows` (at most batch_envs) after the full budget."""
         import jax
         from tqdm import tqdm
+        from netaif_jax import rollout
         if self._advance is None:
             self._compile()
         n = len(rows)
