@@ -17,7 +17,7 @@ from envs.valve.config import SHAPES
 # Why an env that did not converge failed, from its traced state (classify_failures). Order is
 # priority: a blown-up env is "nan" whatever else happened, a lost grasp outranks spinning.
 FAILURE_CLASSES = ("converged", "grasp_lost", "spun", "stalled", "still_converging", "nan")
-SPUN_DEG = 90.0                   # |error| past this, at any iteration: the valve spun away
+SPUN_DEG = 90.0                   # |error| past this (or the target + 45 deg, if larger): spun away
 PROGRESS_WINDOW_FRACTION = 0.1    # "still converging": the error at least halved over the last
 STILL_CONVERGING_RATIO = 0.5      # tenth of the budget
 
@@ -136,20 +136,27 @@ def update_outcome(outcome: Outcome, error_deg, grip_distance_m, holds_grasp, it
         window_error_deg=jnp.where(iteration == window_start, error_deg, outcome.window_error_deg))
 
 
+def spun_threshold_deg(target_deg):
+    """|error| beyond which a valve has spun away: SPUN_DEG, or 45 deg past the start for a
+    target larger than 45 deg (a 90 deg target starts 90 deg off)."""
+    return np.maximum(SPUN_DEG, np.abs(target_deg) + 45.0)
+
+
 def classify_failures(final_error_deg, converged, failed, grasp_lost_at, max_error_deg,
-                      window_error_deg) -> np.ndarray:
+                      window_error_deg, target_deg=45.0) -> np.ndarray:
     """Index into FAILURE_CLASSES per env (numpy [B] arrays in, int8 [B] out).
 
     nan: the physics blew up or an action was non-finite (the env froze itself);
     grasp_lost: the grip left the handle (Outcome.grasp_lost_at); spun: |error| passed
-    SPUN_DEG; still_converging: the error at least halved over the progress window;
-    stalled: everything else (grasp held, within SPUN_DEG, not inside tolerance).
+    spun_threshold_deg(target_deg) (a scalar or [B]); still_converging: the error at least
+    halved over the progress window; stalled: everything else (grasp held, not spun, not
+    inside tolerance).
     """
     final = np.abs(np.asarray(final_error_deg, float))
     code = np.full(final.shape, FAILURE_CLASSES.index("stalled"), np.int8)
     still = final <= STILL_CONVERGING_RATIO * np.asarray(window_error_deg, float)
     code[still] = FAILURE_CLASSES.index("still_converging")
-    code[np.asarray(max_error_deg) > SPUN_DEG] = FAILURE_CLASSES.index("spun")
+    code[np.asarray(max_error_deg) > spun_threshold_deg(target_deg)] = FAILURE_CLASSES.index("spun")
     code[np.asarray(grasp_lost_at) >= 0] = FAILURE_CLASSES.index("grasp_lost")
     code[np.asarray(failed, bool)] = FAILURE_CLASSES.index("nan")
     code[np.asarray(converged, bool)] = FAILURE_CLASSES.index("converged")

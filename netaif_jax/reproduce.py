@@ -23,7 +23,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from envs.config_util import ConfigError, check_choice, check_positive_int, check_range, fail
-from envs.valve.config import CASES, SHAPES
+from envs.valve.config import CASES, SHAPES, ValveConfig
 from netaif_jax.config import RunConfig
 from sweeps import bisection
 
@@ -149,6 +149,8 @@ class Cell:
     value: float = 0.0       # disturbance value (test unit)
     grid_index: int = -1
     filter_case: str = "A"
+    target_deg: float = 0.0   # 0: the run's own target and direction
+    direction: str = "clockwise"
 
 
 def fig6_cells(cfg: ReproduceConfig) -> List[Cell]:
@@ -167,9 +169,13 @@ def layout(cells: Sequence[Cell], shapes_of, seeds: int) -> List[Tuple[Cell, int
     return [(cell, SHAPES.index(shape)) for cell in cells for shape in shapes_of(cell) for _ in range(seeds)]
 
 
-def grid_arrays(cfg: ReproduceConfig, rows: Sequence[Tuple[Cell, int]], size: int) -> Dict[str, np.ndarray]:
-    """Per-env arrays of a batch of `size` envs (rows padded by repeating the last one)."""
+def grid_arrays(cfg: ReproduceConfig, rows: Sequence[Tuple[Cell, int]], size: int,
+                default_target_rad: float = ValveConfig().target_angle_rad) -> Dict[str, np.ndarray]:
+    """Per-env arrays of a batch of `size` envs (rows padded by repeating the last one).
+    target_angle_rad: the cell's signed target, or default_target_rad for cells without one."""
     rows = list(rows) + [rows[-1]] * (size - len(rows))
+    targets = [ValveConfig(target_deg=c.target_deg, direction=c.direction).target_angle_rad if c.target_deg > 0
+               else default_target_rad for c, _ in rows]
     gains = np.zeros((size, 6), np.float32)
     stages = np.zeros((size, 2), np.float32)
     for i, (cell, _) in enumerate(rows):
@@ -181,7 +187,8 @@ def grid_arrays(cfg: ReproduceConfig, rows: Sequence[Tuple[Cell, int]], size: in
     return {"shape_ids": np.asarray([s for _, s in rows], np.int32),
             "case_ids": np.asarray([CASES.index(c.case) for c, _ in rows], np.int32),
             "deviations": np.asarray([c.deviation for c, _ in rows], np.float32),
-            "disturbance_gain": gains, "filter_stages": stages}
+            "disturbance_gain": gains, "filter_stages": stages,
+            "target_angle_rad": np.asarray(targets, np.float32)}
 
 
 # ----- NetAIF on a grid batch ----------------------------------------------------------------------
@@ -218,6 +225,9 @@ def grid_experiment_class():
             models, in_axes = self.grid_models(model_keys, grid["shape_ids"], grid["case_ids"], grid["deviations"])
             env_state = jax.vmap(self.env.reset_with, in_axes=(in_axes, 0))(models, reset_keys)
             env_state = jax.vmap(self.env.apply_experiment)(env_state, grid["disturbance_gain"], grid["filter_stages"])
+            # Targets are data too: the goal every method reads (control law, observation,
+            # reward) is info's, so one program serves every target and direction.
+            env_state.info["target_angle_rad"] = jnp.asarray(grid["target_angle_rad"], jnp.float32)
             # The chunk program rebuilds the models from these (as Experiment does from model_keys).
             env_state.info["experiment"].update(case_id=grid["case_ids"], deviation=grid["deviations"])
             params = self.params(param_key, template.network)
@@ -267,7 +277,7 @@ class NetaifGrid:
         import jax
         start = time.perf_counter()
         key = jax.random.PRNGKey(0)
-        grid = grid_arrays(self.cfg, [(Cell("fig6", "default"), 0)], self.batch_envs)
+        grid = grid_arrays(self.cfg, [(Cell("fig6", "default"), 0)], self.batch_envs, self.run.env.target_angle_rad)
         template = self.experiment.template()
         init_lowered = jax.jit(self.experiment.init).lower(key, grid, template)
         init = init_lowered.compile()
@@ -287,7 +297,7 @@ class NetaifGrid:
         if self._advance is None:
             self._compile()
         n = len(rows)
-        grid = grid_arrays(self.cfg, rows, self.batch_envs)
+        grid = grid_arrays(self.cfg, rows, self.batch_envs, self.run.env.target_angle_rad)
         key = jax.random.fold_in(jax.random.PRNGKey(self.run.seed), batch_no)
         start = time.perf_counter()
         params, carry = self._init(key, grid)
@@ -461,6 +471,10 @@ def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, r
     frame["round"] = round_no
     for name in ("final_error_deg", "converged", "iterations_to_convergence", "failed"):
         frame[name] = np.asarray(result[name])[: len(rows)]
+    if "failure_class" in result:
+        from netaif_jax import metrics
+        frame["failure_class"] = [metrics.FAILURE_CLASSES[i] for i in np.asarray(result["failure_class"])[: len(rows)]]
+        frame["grasp_lost_at"] = np.asarray(result["grasp_lost_at"])[: len(rows)]
     if "resets_total" in result:
         frame["resets_total"] = np.asarray(result["resets_total"])[: len(rows)]
     return frame

@@ -259,8 +259,10 @@ def outcome_arrays(carry: Carry, final_error_deg: np.ndarray, converged: np.ndar
     """Per-env failure class (metrics.FAILURE_CLASSES index), grasp-lost iteration and max error
     from a final carry, as numpy arrays of the first n envs (default all)."""
     outcome = jax.tree_util.tree_map(lambda x: to_host(x)[:n], carry.outcome)
+    target_deg = np.degrees(to_host(carry.env_state.info["target_angle_rad"])[:n])
     return {"failure_class": metrics.classify_failures(final_error_deg, converged, failed, outcome.grasp_lost_at,
-                                                       outcome.max_error_deg, outcome.window_error_deg),
+                                                       outcome.max_error_deg, outcome.window_error_deg,
+                                                       target_deg),
             "grasp_lost_at": outcome.grasp_lost_at, "max_error_deg": outcome.max_error_deg}
 
 

@@ -31,6 +31,11 @@ def test_each_class_on_constructed_numbers():
     assert classify(3.0, window=3.5) == "stalled"
     assert classify(3.0, window=8.0) == "still_converging"  # more than halved over the last tenth
     assert classify(3.0, failed=True, lost_at=10, max_error=200.0) == "nan"
+    # A 90 deg target starts 90 deg off: it has spun only 45 deg past its start.
+    assert metrics.spun_threshold_deg(45.0) == 90.0 and metrics.spun_threshold_deg(90.0) == 135.0
+    one = lambda v: np.asarray([v])  # noqa: E731
+    assert F[metrics.classify_failures(one(10.0), one(False), one(False), one(-1), one(100.0), one(np.inf),
+                                       target_deg=90.0)[0]] == "stalled"
     counts = metrics.failure_counts(np.array([0, 0, 1, 5]))
     assert counts["converged"] == 0.5 and counts["grasp_lost"] == 0.25 and counts["nan"] == 0.25
     assert sum(counts.values()) == 1.0

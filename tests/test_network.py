@@ -17,8 +17,8 @@ from netaif_jax.config import NetworkConfig, RunConfig, validate_devices
 
 def _three_node(**overrides):
     """1 input -> 1 hidden -> 1 output, no feedback: weights w_ih, w_ho set by hand."""
-    config = NetworkConfig(hidden_widths=(1,), strides=(1, 1), feedback=False, essential_test="none",
-                           hidden_clip=0.0, output_mapping="none", output_gain=1.0, **overrides)
+    config = NetworkConfig(**{"hidden_widths": (1,), "strides": (1, 1), "feedback": False, "essential_test": "none",
+                              "hidden_clip": 0.0, "output_mapping": "none", "output_gain": 1.0, **overrides})
     topo = topology.build(config, 1, 1)
     choices = network.Choices.of(config)
     params = network.make_params(config, topo, jax.random.PRNGKey(0))
@@ -72,6 +72,30 @@ def test_test_interval_blocks_a_second_reset():
         w_ih_resets.append(float(state.w_ih[0, 0]) != previous)
         previous = float(state.w_ih[0, 0])
     assert w_ih_resets == [True, False, False, False, True, False, False, False]
+
+
+@pytest.mark.parametrize("patience, expected", [
+    (1, [True, True, False, True]),     # Ashby's immediate step: every failed test redraws
+    (2, [False, True, False, False]),   # two failures in a row; the passing 3rd test clears the count
+])
+def test_essential_patience_counts_failed_tests_in_a_row(patience, expected):
+    """Channel test every 2 iterations on a one-channel net; the error never shrinks but at
+    the third test. Redraws show as changed weights right after each test."""
+    params, state, choices = _three_node(threshold=1e6, essential_test="channel", essential_interval=2,
+                                         essential_shrink=0.1, essential_floor=0.01,
+                                         essential_patience=patience)
+    errors = [1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.5, 0.5, 0.5]   # tests at iterations 2, 4, 6, 8
+    redrawn, previous = [], (float(state.w_ih[0, 0]), float(state.w_ho[0, 0]))
+    for t, e in enumerate(errors):
+        state, _ = network.step(params, state, jnp.array([e]), choices)
+        now = (float(state.w_ih[0, 0]), float(state.w_ho[0, 0]))
+        if t in (2, 4, 6, 8):  # the step that ran the test at iteration t
+            redrawn.append(now != previous)
+        previous = now
+    # test 1 (t=2): |1| vs reference 1 -> failed; test 2 (t=4): failed; test 3 (t=6): 0.5 < 0.9 -> passed;
+    # test 4 (t=8): 0.5 vs 0.5 -> failed.
+    assert redrawn == expected
+    assert int(state.essential_strikes[0]) == (0 if patience == 1 else 1)
 
 
 def test_uniselector_steps_through_its_table():

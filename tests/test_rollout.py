@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from netaif_jax import cli, rollout
+from netaif_jax import cli, metrics, rollout
 from netaif_jax.config import RunConfig
 
 ARGS = ["run", "--shape", "all", "--envs", "3", "--iterations", "40", "--chunk", "20", "--seed", "3",
@@ -41,6 +41,14 @@ def test_run_writes_resolved_config_summary_and_per_env_rows(cli_run):
     # 40 iterations at 0.5 rad/s cannot finish a 45 deg turn: honest numbers, not a pass mark.
     assert np.isfinite(per_env["final_error_deg"]).all() and (per_env["final_error_deg"] > 0).all()
     assert summary["accuracy_pct"] == pytest.approx(100 * (1 - per_env["final_error_deg"].mean() / 45.0))
+    # Every env that did not converge is classed; 40 iterations leave every valve short of 45 deg
+    # with the grasp held, so each is stalled or still converging, never lost, spun or nan.
+    assert set(per_env["failure_class"]) <= {"stalled", "still_converging"}, per_env["failure_class"]
+    assert (per_env["grasp_lost_at"] == -1).all()
+    assert (per_env["max_error_deg"] >= per_env["final_error_deg"] - 1e-4).all()
+    shares = summary["failure_classes"]
+    assert shares["converged"] == 0 and shares["stalled"] + shares["still_converging"] == pytest.approx(1.0)
+    assert set(summary["per_shape"]["square"]["failure_classes"]) == set(metrics.FAILURE_CLASSES)
 
 
 def test_chunked_run_equals_one_scan_bit_for_bit(cli_run):
