@@ -154,7 +154,8 @@ def classify_failures(final_error_deg, converged, failed, grasp_lost_at, max_err
     """
     final = np.abs(np.asarray(final_error_deg, float))
     code = np.full(final.shape, FAILURE_CLASSES.index("stalled"), np.int8)
-    still = final <= STILL_CONVERGING_RATIO * np.asarray(window_error_deg, float)
+    window = np.asarray(window_error_deg, float)
+    still = np.isfinite(window) & (final <= STILL_CONVERGING_RATIO * window)  # inf: window not reached
     code[still] = FAILURE_CLASSES.index("still_converging")
     code[np.asarray(max_error_deg) > spun_threshold_deg(target_deg)] = FAILURE_CLASSES.index("spun")
     code[np.asarray(grasp_lost_at) >= 0] = FAILURE_CLASSES.index("grasp_lost")
