@@ -134,6 +134,9 @@ class ControlLawConfig(_Config):
     approach_height_m: float = 0.06  # full task: pre-grasp point above the handle
     reach_tolerance_m: float = 0.005
     align_tolerance_deg: float = 3.0
+    # Full task: a grip farther than this from the handle after the grasp sends the law back to
+    # its first sub-goal (open, reach above, descend, grasp again). 0: never (monotone switching).
+    regrasp_distance_m: float = 0.02
 
     def __post_init__(self):
         for name in ("angle_gain", "position_gain", "gripper_gain"):
@@ -142,6 +145,7 @@ class ControlLawConfig(_Config):
         check_range("control_law.approach_height_m", self.approach_height_m, 0.0, 0.3)
         check_range("control_law.reach_tolerance_m", self.reach_tolerance_m, 0.0, low_inclusive=False)
         check_range("control_law.align_tolerance_deg", self.align_tolerance_deg, 0.0, low_inclusive=False)
+        check_range("control_law.regrasp_distance_m", self.regrasp_distance_m, 0.0, 0.5)
 
 
 @dataclasses.dataclass(frozen=True)

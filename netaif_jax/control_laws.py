@@ -41,6 +41,7 @@ class LawGains:
     approach_height_m: jax.Array
     reach_tolerance_m: jax.Array
     align_tolerance_deg: jax.Array
+    regrasp_distance_m: jax.Array
 
     @classmethod
     def of(cls, config: ControlLawConfig, batch: int | None = None) -> "LawGains":
@@ -119,10 +120,13 @@ def full_error(env, model, env_state, phase: jax.Array, law: ControlLawConfig) -
     to_handle = info["observed_handle_pos_m"] - info["grip_pos_m"]
     misalignment_deg = jnp.degrees(jnp.linalg.norm(_alignment(info)))
     opening = info["finger_qpos_m"].mean()
-    # Monotone switching: each sub-goal hands over once its condition holds.
+    # Each sub-goal hands over once its condition holds; a grasp lost after closing (the grip
+    # too far from the handle) starts again from the first, so a slip is recoverable.
     reached = (jnp.linalg.norm(to_above) < law.reach_tolerance_m) & (misalignment_deg < law.align_tolerance_deg)
     descended = jnp.linalg.norm(to_handle) < law.reach_tolerance_m
     closed = opening < s.handle_half_width_m + 0.002
+    lost = (phase >= 2) & (law.regrasp_distance_m > 0) & (jnp.linalg.norm(to_handle) > law.regrasp_distance_m)
+    phase = jnp.where(lost, 0, phase)
     phase = jnp.where((phase == 0) & reached, 1, phase)
     phase = jnp.where((phase == 1) & descended, 2, phase)
     phase = jnp.where((phase == 2) & closed, 3, phase)

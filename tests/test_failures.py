@@ -85,3 +85,19 @@ def test_nan_action_is_class_nan(nan_run):
     assert failed[NAN_ENV]
     _, classes, _ = _outcome_of_trajectory(trajectory, failed)
     assert F[classes[NAN_ENV]] == "nan"
+
+
+def test_full_task_law_regrasps_after_a_lost_grasp(full_env):
+    """The full task's law, holding phase 'turn' with the gripper far from the handle (the home
+    pose), starts again from 'reach'; with regrasp off it keeps turning (monotone switching)."""
+    import jax
+    from netaif_jax import control_laws
+    from netaif_jax.config import ControlLawConfig
+    state = jax.jit(full_env.reset)(jax.random.PRNGKey(0))
+    turn = jnp.asarray(len(control_laws.PHASES) - 1, jnp.int32)
+    assert float(state.metrics["grip_distance_m"]) > 0.05
+    law = ControlLawConfig()
+    _, phase = control_laws.full_error(full_env, full_env.sys, state, turn, law)
+    assert control_laws.PHASES[int(phase)] == "reach"
+    _, phase = control_laws.full_error(full_env, full_env.sys, state, turn, law.replace(regrasp_distance_m=0.0))
+    assert control_laws.PHASES[int(phase)] == "turn"
