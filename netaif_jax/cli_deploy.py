@@ -13,7 +13,14 @@ def _checkpoint_dir(path: str) -> str:
     return inner if os.path.isdir(inner) else path
 
 
-def cmd_export(args) -> int:
+def export_controller(checkpoint_path: str, out: str, step=None, env_index=None) -> dict:
+    """Exports one network of a checkpointed run as a deployment file (and its StableHLO step).
+
+    checkpoint_path: a run's out folder (or its checkpoints/ folder); step: the checkpoint step
+    (default latest); env_index: which env's network (default: the best final error). Returns
+    what was written: {'artifact', 'bytes', 'env_index', 'final_error_deg', ...}. Load the file
+    with load_controller(path) (deploy.Controller.load: NumPy only).
+    """
     from netaif_jax import runtime
     runtime.configure()
     import numpy as np
@@ -21,44 +28,55 @@ def cmd_export(args) -> int:
     from netaif_jax import checkpoint, deploy, export, rollout
     from netaif_jax.config import RunConfig
 
-    directory = _checkpoint_dir(args.checkpoint)
-    record = checkpoint.read_record(directory, args.step)
+    directory = _checkpoint_dir(checkpoint_path)
+    record = checkpoint.read_record(directory, step)
     experiment = rollout.Experiment(RunConfig.from_dict(record["config"]))
-    params, carry, done, record = checkpoint.restore(directory, experiment, args.step)
+    params, carry, done, record = checkpoint.restore(directory, experiment, step)
     final_error = np.abs(np.asarray(carry.env_state.info["angle_error_deg"]))
-    index = int(np.argmin(final_error)) if args.env_index is None else args.env_index
+    index = int(np.argmin(final_error)) if env_index is None else env_index
     if not 0 <= index < final_error.size:
         raise ConfigError(f"--env-index {index} is out of range: the checkpoint has {final_error.size} envs")
     source = {"checkpoint": os.path.abspath(directory), "iterations_done": done,
               "final_error_deg": float(final_error[index]),
-              "chosen": "best final error" if args.env_index is None else "--env-index"}
+              "chosen": "best final error" if env_index is None else "--env-index"}
     manifest, tensors = export.controller_artifact(experiment, params, carry, index, source)
-    size = deploy.write_artifact(args.out, manifest, tensors)
-    deploy.Controller.load(args.out)  # read back: version, checksum and keys verified
+    size = deploy.write_artifact(out, manifest, tensors)
+    deploy.Controller.load(out)  # read back: version, checksum and keys verified
     try:
         blob, signature = export.stablehlo_step(experiment, params, carry, index)
     except ImportError as error:  # jax.export serialization needs the flatbuffers package
         blob, signature = b"", {"not_written": str(error)}
     if blob:
-        with open(args.out + ".stablehlo", "wb") as f:
+        with open(out + ".stablehlo", "wb") as f:
             f.write(blob)
-    with open(args.out + ".stablehlo.json", "w") as f:
+    with open(out + ".stablehlo.json", "w") as f:
         json.dump(signature, f, indent=2)
     try:
         import jax2onnx  # noqa: F401
         onnx = "jax2onnx is installed but not wired in yet"
     except ImportError:
         onnx = "not written: jax2onnx is not installed"
-    result = {"artifact": args.out, "bytes": size, "env_index": index, "final_error_deg": float(final_error[index]),
+    return {"artifact": out, "bytes": size, "env_index": index, "final_error_deg": float(final_error[index]),
               "iterations_done": done, "network": manifest["topology"], "paper_bytes": 16304,
               "weight_and_signal_bytes": int(tensors["weights"].nbytes + tensors["edge_src"].nbytes
                                              + tensors["edge_dst"].nbytes + 4 * manifest["topology"]["nodes"]),
-              "stablehlo": args.out + ".stablehlo", "stablehlo_bytes": len(blob), "onnx": onnx,
+              "stablehlo": out + ".stablehlo", "stablehlo_bytes": len(blob), "onnx": onnx,
               "config_sha256": manifest["source"]["config_sha256"]}
-    print(json.dumps(result, indent=2, sort_keys=True) if args.json else
-          f"wrote {args.out} ({size} bytes; network {manifest['topology']['nodes']} nodes, "
-          f"{manifest['topology']['connections']} connections) from env {index} "
-          f"(final error {final_error[index]:.3f} deg) and {args.out}.stablehlo ({len(blob)} bytes); ONNX {onnx}")
+
+
+def load_controller(path: str, seed: int = 0):
+    """The deployed controller of a file export_controller wrote (checked; NumPy only)."""
+    from netaif_jax import deploy
+    return deploy.Controller.load(path, seed)
+
+
+def cmd_export(args) -> int:
+    r = export_controller(args.checkpoint, args.out, args.step, args.env_index)
+    print(json.dumps(r, indent=2, sort_keys=True) if args.json else
+          f"wrote {r['artifact']} ({r['bytes']} bytes; network {r['network']['nodes']} nodes, "
+          f"{r['network']['connections']} connections) from env {r['env_index']} "
+          f"(final error {r['final_error_deg']:.3f} deg) and {r['stablehlo']} ({r['stablehlo_bytes']} bytes); "
+          f"ONNX {r['onnx']}")
     return 0
 
 

@@ -57,101 +57,25 @@ def _check_checkpoint_every(args, run) -> None:
 def cmd_run(args) -> int:
     run = run_config_from_args(args)
     _check_checkpoint_every(args, run)
-    from netaif_jax import runtime
+    from netaif_jax import api, runtime
     runtime.configure(exact=args.exact or None)
     process_id = 0
     if args.distributed:
         process_id, _ = runtime.initialize_distributed()
-    import jax
-    import numpy as np
-    import pandas as pd
-    from tqdm import tqdm
-    from envs.valve.config import SHAPES
-    from netaif_jax import metrics, rollout
-
-    experiment = rollout.Experiment(run)  # validates topology and devices before compiling
-    writes = process_id == 0  # under jax.distributed every process computes, process 0 writes
-    if writes:
-        os.makedirs(args.out, exist_ok=True)
-        with open(os.path.join(args.out, "config.json"), "w") as f:
-            f.write(run.to_json())
+    from netaif_jax import rollout
+    experiment = rollout.Experiment(run)  # validates topology and devices before the banner
     print(f"netaif run: {run.envs} envs x {run.iterations} iterations, shape={run.env.shape}, "
           f"task={run.env.task}, case={run.env.case}, {experiment.n_devices} device(s)"
           f"{' (exact CPU mode)' if runtime.is_exact() else ''} (compiling...)", file=sys.stderr)
-    progress = tqdm(total=run.iterations, desc="iterations", unit="it", file=sys.stderr,
-                    disable=args.quiet or not writes)
-    start, on_chunk = None, None
-    checkpoint_dir = os.path.join(args.out, "checkpoints")
-    if args.resume or args.checkpoint_every:
-        from netaif_jax import checkpoint
-    if args.resume:
-        if checkpoint.latest_step(checkpoint_dir) is None:
-            print(f"netaif run: --resume: no checkpoint in {checkpoint_dir}, starting fresh", file=sys.stderr)
-        else:
-            params, carry, done, _ = checkpoint.restore(checkpoint_dir, experiment)
-            from envs.config_util import fail
-            if done > run.iterations:
-                fail("iterations", run.iterations, f"must be >= the {done} iterations the checkpoint has done")
-            if (run.iterations - done) % min(run.chunk, run.iterations):
-                fail("chunk", run.chunk, f"must divide the {run.iterations - done} iterations left after the checkpoint")
-            print(f"netaif run: resuming at iteration {done} from {checkpoint_dir}", file=sys.stderr)
-            start = (params, carry, done)
-            progress.update(done)
-    if args.checkpoint_every:
-        mgr = checkpoint.manager(checkpoint_dir)
-        counts = experiment.topology.counts()
-
-        def on_chunk(params, carry, done):
-            if done % args.checkpoint_every == 0 or done == run.iterations:
-                checkpoint.save(mgr, done, params, carry, run, counts)
-
-    result = rollout.run_chunks(experiment, jax.random.PRNGKey(run.seed), progress=progress,
-                                start=start, on_chunk=on_chunk)
-    progress.close()
-
-    summary = {"config": run.to_dict(), "method": "netaif"}
-    summary.update(metrics.summarize_by_shape(result, run.env.target_deg))
-    summary["network"] = experiment.topology.counts()
-    summary["flops"] = {
-        "estimate": "XLA cost analysis, pre-fusion, one scan body times iterations",
-        "network_per_iteration": result["flops_network_per_iteration"],
-        "network_and_physics_per_iteration": result["flops_total_per_iteration"],
-        "per_iteration": result["flops_network_per_iteration"],
-        "total": result["flops_network_per_iteration"] * run.iterations,
-        "total_with_physics": result["flops_total_per_iteration"] * run.iterations,
-    }
-    summary["wall_s"] = result["wall_s"]
-    summary["compile_s"] = result["compile_s"]
-    resumed_from = start[2] if start is not None else 0
-    summary["resumed_from_iteration"] = resumed_from
-    summary["env_steps_per_s"] = run.envs * (run.iterations - resumed_from) / max(result["wall_s"], 1e-9)
-    summary["physics_steps_per_s"] = summary["env_steps_per_s"] * run.env.scene.n_substeps
-    summary["device"] = jax.devices()[0].device_kind
-    summary["devices"] = experiment.n_devices
-    summary["processes"] = jax.process_count()
-    summary["exact_cpu_mode"] = runtime.is_exact()
-    summary["jax_version"] = jax.__version__
-    if not writes:
+    # Under jax.distributed every process computes and process 0 writes.
+    result = api.run(run, out=args.out, progress=not args.quiet, checkpoint_every=args.checkpoint_every or 0,
+                     resume=args.resume, writes=process_id == 0)
+    if process_id != 0:
         return 0
-    with open(os.path.join(args.out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2, sort_keys=True)
-    per_env = pd.DataFrame({
-        "env": np.arange(run.envs),
-        "shape": [SHAPES[i] for i in result["shape_id"]],
-        "final_error_deg": result["final_error_deg"],
-        "converged": result["converged"],
-        "iterations_to_convergence": result["iterations_to_convergence"],
-        "resets_total": result["resets_total"],
-        "failed": result["failed"],
-        "failure_class": [metrics.FAILURE_CLASSES[i] for i in result["failure_class"]],
-        "grasp_lost_at": result["grasp_lost_at"],
-        "max_error_deg": result["max_error_deg"],
-    })
-    per_env.to_parquet(os.path.join(args.out, "per_env.parquet"), index=False)
     if args.json:
-        print(json.dumps(summary, indent=2, sort_keys=True))
+        print(json.dumps(result.summary, indent=2, sort_keys=True))
     else:
-        print(format_table(summary))
+        print(format_table(result.summary))
     return 0
 
 

@@ -1,7 +1,8 @@
 """The NetAIF controller runtime for robots: NumPy only, no JAX, no MuJoCo.
 
 `Controller.load("controller.netaif")` reads a deployment artifact (a safetensors file:
-little-endian tensors plus a JSON manifest in its metadata, never pickle), checks its
+little-endian tensors plus a JSON manifest in its metadata, never pickle; read and written by
+the safetensors library), checks its
 format version and sha256 checksum, and `controller.step(observation) -> motor command`
 runs the task control law (own forward kinematics for the grip-site Jacobian) and
 Algorithm 1 on edge lists. It must never import jax, mujoco or anything in `envs/`: a test
@@ -12,8 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
-import struct
 import time
 from typing import Callable, Dict, Optional, Tuple
 
@@ -62,41 +61,31 @@ def _canonical(manifest: dict) -> bytes:
 
 def write_artifact(path: str, manifest: dict, tensors: Dict[str, np.ndarray]) -> int:
     """Writes a safetensors file with the manifest and its checksum in `__metadata__`. Returns bytes."""
-    header: Dict[str, object] = {"__metadata__": {"netaif_manifest": _canonical(manifest).decode(),
-                                                  "netaif_sha256": checksum(manifest, tensors)}}
-    offset, blobs = 0, []
-    for name in sorted(tensors):
-        array = np.ascontiguousarray(tensors[name])
-        blob = array.astype(array.dtype.newbyteorder("<"), copy=False).tobytes()
-        header[name] = {"dtype": _DTYPE_NAMES[array.dtype], "shape": list(array.shape),
-                        "data_offsets": [offset, offset + len(blob)]}
-        offset += len(blob)
-        blobs.append(blob)
-    text = json.dumps(header, separators=(",", ":")).encode()
-    text += b" " * (-len(text) % 8)  # safetensors pads the header to 8 bytes
-    data = struct.pack("<Q", len(text)) + text + b"".join(blobs)
+    from safetensors.numpy import save
+    metadata = {"netaif_manifest": _canonical(manifest).decode(), "netaif_sha256": checksum(manifest, tensors)}
+    little_endian = {name: np.ascontiguousarray(a).astype(np.asarray(a).dtype.newbyteorder("<"), copy=False)
+                     for name, a in tensors.items()}
+    data = save(little_endian, metadata=metadata)
     with open(path, "wb") as f:
         f.write(data)
     return len(data)
 
 
 def read_artifact(path: str) -> Tuple[dict, Dict[str, np.ndarray]]:
-    """(manifest, tensors) of a controller file, after checking format, version, checksum and keys."""
-    with open(path, "rb") as f:
-        data = f.read()
+    """(manifest, tensors) of a controller file, after checking format, version, checksum and keys.
+
+    safetensors parses the file (and refuses malformed headers, offsets and sizes); on top of it
+    this checks what makes it a NetAIF controller: the manifest, its version and the checksum."""
+    from safetensors import SafetensorError, safe_open
     where = f"controller file {path!r}"
-    if len(data) < 8:
-        raise ArtifactError(f"{where} is {len(data)} bytes long: not a NetAIF controller (truncated?)")
-    (header_len,) = struct.unpack("<Q", data[:8])
-    if header_len > len(data) - 8:
-        raise ArtifactError(f"{where}: header length {header_len} exceeds the file's {len(data)} bytes "
-                            "(corrupted or not a safetensors file)")
     try:
-        header = json.loads(data[8:8 + header_len])
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ArtifactError(f"{where}: header is not valid JSON ({error}); the file is corrupted") from None
-    meta = header.pop("__metadata__", None)
-    if not isinstance(meta, dict) or "netaif_manifest" not in meta:
+        with safe_open(path, framework="np") as f:
+            meta = f.metadata() or {}
+            tensors = {name: np.asarray(f.get_tensor(name)) for name in f.keys()}
+    except (SafetensorError, OSError, ValueError) as error:
+        raise ArtifactError(f"{where} is not a NetAIF controller: safetensors cannot read it ({error}); "
+                            "the file is truncated or corrupted") from None
+    if "netaif_manifest" not in meta:
         raise ArtifactError(f"{where}: missing key '__metadata__.netaif_manifest': not a NetAIF controller")
     try:
         manifest = json.loads(meta["netaif_manifest"])
@@ -107,20 +96,6 @@ def read_artifact(path: str) -> Tuple[dict, Dict[str, np.ndarray]]:
     if manifest.get("format_version") != FORMAT_VERSION:
         raise ArtifactError(f"{where}: format_version {manifest.get('format_version')!r} is not supported; "
                             f"this runtime reads version {FORMAT_VERSION} (export again, or update netaif_jax)")
-    body = data[8 + header_len:]
-    tensors = {}
-    for name, info in header.items():
-        try:
-            dtype = _DTYPES[info["dtype"]]
-            start, end = info["data_offsets"]
-            shape = tuple(info["shape"])
-        except (KeyError, TypeError, ValueError):
-            raise ArtifactError(f"{where}: tensor {name!r} has a malformed header entry {info!r}") from None
-        if not 0 <= start <= end <= len(body) or end - start != np.dtype(dtype).itemsize * math.prod(shape):
-            raise ArtifactError(f"{where}: tensor {name!r} lies outside the file or has the wrong size "
-                                "(truncated or corrupted)")
-        tensors[name] = np.frombuffer(body[start:end], dtype=np.dtype(dtype).newbyteorder("<")).astype(
-            dtype).reshape(shape)
     expected = meta.get("netaif_sha256")
     actual = checksum(manifest, tensors)
     if expected != actual:
@@ -309,3 +284,185 @@ class Network:
             return none | bool(bad[0])
         bad_padded = np.append(bad, False)  # index -1: edges no channel owns
         return bad_padded[self.edge_input_channel] | bad_padded[self.edge_output_channel]
+
+
+# ----- the task control law --------------------------------------------------------------------
+class Kinematics:
+    """Forward kinematics of the arm's hinge chain and the grip-site Jacobian [6, n_joints].
+
+    MuJoCo's convention (body frame = parent * (pos, quat), then the hinge turns about its
+    axis through its anchor). Each joint's transform is P + sin(q) Q + (1 - cos(q)) R with
+    4x4 constants (fixed bodies folded in), so a step costs ~25 small NumPy operations.
+    """
+
+    def __init__(self, spec: dict):
+        fixed = np.eye(4)
+        p_list, q_list, r_list, axes, anchors, q0 = [], [], [], [], [], []
+        for body in spec["bodies"]:  # root to tip; each with at most one hinge joint
+            frame = np.eye(4)
+            frame[:3, :3] = _quat_to_mat(np.asarray(body["quat"], float))
+            frame[:3, 3] = body["pos"]
+            fixed = fixed @ frame
+            joint = body.get("joint")
+            if joint is None:
+                continue
+            axis = np.asarray(joint["axis"], float)
+            axis = axis / np.linalg.norm(axis)
+            jpos = np.asarray(joint["pos"], float)
+            to_anchor, from_anchor, k4 = np.eye(4), np.eye(4), np.zeros((4, 4))
+            to_anchor[:3, 3], from_anchor[:3, 3] = jpos, -jpos
+            k4[:3, :3] = [[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]]
+            m = fixed @ to_anchor
+            p_list.append(m @ from_anchor)
+            q_list.append(m @ k4 @ from_anchor)
+            r_list.append(m @ k4 @ k4 @ from_anchor)
+            axes.append(axis)
+            anchors.append(np.append(jpos, 1.0))
+            q0.append(float(joint.get("qpos0", 0.0)))
+            fixed = np.eye(4)
+        self.n_joints = len(axes)
+        self.p, self.q, self.r = np.array(p_list), np.array(q_list), np.array(r_list)   # [n, 4, 4]
+        self.axes = np.array(axes)[:, :, None]                                         # [n, 3, 1]
+        self.anchors = np.array(anchors)[:, :, None]                                   # [n, 4, 1]
+        self.qpos0 = np.array(q0)
+        self.site = fixed @ np.append(np.asarray(spec["site_pos"], float), 1.0)       # in the last joint's frame
+        self._frames = np.empty((self.n_joints, 4, 4))
+
+    def site_jacobian(self, qpos: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """(Jacobian [6, n] rows linear m/rad then angular, site position [3]) at joint angles qpos."""
+        angle = np.asarray(qpos, float) - self.qpos0
+        local = self.p + np.sin(angle)[:, None, None] * self.q + (1.0 - np.cos(angle))[:, None, None] * self.r
+        frames = self._frames
+        frames[0] = local[0]
+        for k in range(1, self.n_joints):
+            np.matmul(frames[k - 1], local[k], out=frames[k])
+        axes = (frames[:, :3, :3] @ self.axes)[:, :, 0]          # [n, 3] world joint axes
+        site = frames[-1, :3] @ self.site
+        lever = site - (frames[:, :3] @ self.anchors)[:, :, 0]
+        jacobian = np.empty((6, self.n_joints))
+        jacobian[:3] = (axes[:, _YZX] * lever[:, _ZXY] - axes[:, _ZXY] * lever[:, _YZX]).T  # axis x lever
+        jacobian[3:] = axes.T
+        return jacobian, site
+
+
+_YZX, _ZXY = np.array([1, 2, 0]), np.array([2, 0, 1])
+
+
+def _quat_to_mat(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+class TurnLaw:
+    """control_laws.turn_error on the flat observation: [dq_1..dq_6, gripper] (desired - current)."""
+
+    def __init__(self, manifest: dict):
+        law = manifest["control_law"]
+        if law["task"] != "turn":
+            raise ArtifactError(f"control_law.task {law['task']!r}: this runtime implements 'turn' only")
+        self.angle_gain, self.position_gain = float(law["angle_gain"]), float(law["position_gain"])
+        self.damping, self.gripper_gain = float(law["damping"]), float(law["gripper_gain"])
+        self.kinematics = Kinematics(manifest["kinematics"])
+        self.slices, start = {}, 0
+        for name, size in manifest["observation"]["fields"]:
+            self.slices[name] = slice(start, start + size)
+            start += size
+        self.observation_size = start
+        self.damping_eye = self.damping ** 2 * np.eye(6)
+
+    def error(self, observation: np.ndarray, finger_target_m: float) -> np.ndarray:
+        obs = np.asarray(observation, float)
+        if obs.shape != (self.observation_size,):
+            raise ValueError(f"observation must have shape ({self.observation_size},), got {obs.shape}")
+        s = self.slices
+        axis = obs[s["observed_valve_axis"]]
+        angle_error = obs[s["target_angle_rad"]][0] - obs[s["observed_valve_angle_rad"]][0]
+        twist = self.angle_gain * angle_error * axis
+        position_error = obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]
+        tool = obs[s["grip_axis"]]
+        alignment = tool[_ZXY] * axis[_YZX] - tool[_YZX] * axis[_ZXY]   # tool x (-axis)
+        jacobian, _ = self.kinematics.site_jacobian(obs[s["arm_qpos_rad"]])
+        task_error = np.concatenate([self.position_gain * position_error, alignment + twist])
+        dq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + self.damping_eye, task_error)
+        gripper = self.gripper_gain * (0.0 - finger_target_m)
+        return np.append(dq, gripper).astype(np.float32)
+
+
+# ----- the controller --------------------------------------------------------------------------
+class Controller:
+    """Observation in, motor command out, at a fixed control rate; keeps its hidden state.
+
+    The motor command [7] in [-1, 1] is what the env's action is: joint-target deltas of
+    action.arm_target_delta_rad_per_unit rad per unit, and a gripper opening delta.
+    """
+
+    def __init__(self, manifest: dict, tensors: Dict[str, np.ndarray], seed: int = 0):
+        self.manifest = manifest
+        self.network = Network(manifest, tensors, seed)
+        self.law = TurnLaw(manifest)
+        action = manifest["action"]
+        self.finger_delta_m = float(action["finger_target_delta_m_per_unit"])
+        self.finger_low, self.finger_high = (float(v) for v in action["finger_target_range_m"])
+        self.initial_finger_target_m = float(action["initial_finger_target_m"])
+        self.control_dt_s = float(manifest["control_dt_s"])
+        self.reset()
+
+    @classmethod
+    def load(cls, path: str, seed: int = 0) -> "Controller":
+        """Reads and verifies a controller file (raises ArtifactError naming what is wrong)."""
+        manifest, tensors = read_artifact(path)
+        return cls(manifest, tensors, seed)
+
+    def reset(self, from_export: bool = False, seed: Optional[int] = None,
+              finger_target_m: Optional[float] = None) -> None:
+        """A new episode: trained weights, zero signals (from_export: the exported state)."""
+        self.network.reset(from_export=from_export, seed=seed)
+        self.finger_target_m = self.initial_finger_target_m if finger_target_m is None else finger_target_m
+
+    def error(self, observation: np.ndarray) -> np.ndarray:
+        """The control law's prediction error [7] for this observation."""
+        return self.law.error(observation, self.finger_target_m)
+
+    def step(self, observation: np.ndarray) -> np.ndarray:
+        """One control step: observation [45] -> motor command [7]."""
+        command = self.network.step(self.error(observation))
+        self._track(command)
+        return command
+
+    def step_error(self, error: np.ndarray, candidates=None) -> np.ndarray:
+        """One control step on a given error vector (the network alone); candidates as Network.step."""
+        command = self.network.step(error, candidates)
+        self._track(command)
+        return command
+
+    def _track(self, command: np.ndarray) -> None:
+        # The gripper error needs the commanded opening, which the observation lacks:
+        # integrate our own commands the way the robot does (clip to [-1, 1], then the range).
+        delta = self.finger_delta_m * min(max(float(command[6]), -1.0), 1.0)
+        self.finger_target_m = min(max(self.finger_target_m + delta, self.finger_low), self.finger_high)
+
+    def run(self, sense: Callable[[], np.ndarray], act: Callable[[np.ndarray], None], steps: int,
+            rate_hz: Optional[float] = None) -> dict:
+        """Drives a robot at a fixed rate: sense -> step -> act every 1/rate_hz s (default: control_dt_s).
+
+        Sleeps to each deadline; a step that overruns its period starts the next at once.
+        Returns {'steps', 'overruns', 'step_latency_s' [steps]}.
+        """
+        period = 1.0 / rate_hz if rate_hz else self.control_dt_s
+        latency = np.zeros(steps)
+        overruns = 0
+        deadline = time.perf_counter()
+        for k in range(steps):
+            start = time.perf_counter()
+            act(self.step(sense()))
+            latency[k] = time.perf_counter() - start
+            deadline += period
+            wait = deadline - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+            else:
+                overruns += 1
+                deadline = time.perf_counter()
+        return {"steps": steps, "overruns": overruns, "step_latency_s": latency}

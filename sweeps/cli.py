@@ -15,33 +15,22 @@ import sys
 
 
 def cmd_sweep(args) -> int:
-    from sweeps import runner, space as space_lib
+    from sweeps import api, runner, space as space_lib
     space = space_lib.load(args.space)          # malformed files fail here, naming file and key
-    settings = runner.SweepSettings(space_path=args.space, strategy=args.strategy, trials=args.trials,
-                                    batch_trials=args.batch_trials, seed=args.seed, eta=args.eta,
-                                    rungs=args.rungs, devices=args.devices)
-    objective_overrides = {k: v for k, v in (("metric", args.metric),
-                                             ("iterations_weight", args.iterations_weight),
-                                             ("bytes_weight", args.bytes_weight)) if v is not None}
-    objective = runner.objective_of(space, objective_overrides)
     if args.distributed:
         import jax
         jax.distributed.initialize()  # coordinator, process count and id from the environment
-    from netaif_jax import runtime
-    runtime.configure()
-    sweep = runner.Sweep(space, settings, args.out, objective=objective, resume=args.resume,
-                         progress=not args.quiet)   # every trial is validated here, before compiling
-    print(f"netaif sweep: {args.space}, strategy {settings.strategy}, "
-          f"{len(getattr(sweep, 'trials', [])) or settings.trials} trials planned, out {args.out}",
-          file=sys.stderr)
-    summary = sweep.run()
+    print(f"netaif sweep: {args.space}, strategy {args.strategy}, out {args.out}", file=sys.stderr)
+    result = api.sweep(args.space, out=args.out, strategy=args.strategy, trials=args.trials,
+                       batch_trials=args.batch_trials, seed=args.seed, eta=args.eta, rungs=args.rungs,
+                       devices=args.devices, metric=args.metric, iterations_weight=args.iterations_weight,
+                       bytes_weight=args.bytes_weight, resume=args.resume, progress=not args.quiet)
+    summary = result.summary
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
         return 0
-    import pandas as pd  # noqa: F401  (rank_configs works on the stored table)
-    table = sweep.store.load()
-    if len(table):
-        print(runner.format_ranking(runner.rank_configs(table, objective), swept=[p.key for p in space.parameters]))
+    if len(result.ranking):
+        print(runner.format_ranking(result.ranking, swept=[p.key for p in space.parameters]))
     print(f"{summary['trials_evaluated']} trials evaluated ({summary['trials_skipped_as_stored']} already stored) "
           f"in {summary['wall_s']:.1f} s, {summary['trials_per_s']:.2f} trials/s; "
           f"{summary['programs_compiled']} programs compiled for {summary['compile_groups']} group(s) "

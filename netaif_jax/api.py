@@ -1,0 +1,161 @@
+"""The Python API for scripts: one call per thing a user does, over what the CLI runs.
+
+    import netaif_jax as nx
+    result = nx.run(envs=12, iterations=2000, **{"env.shape": "mixed"})
+    result.per_env                      # pandas DataFrame, one row per env
+    print(result.table())               # the table `netaif run` prints
+
+`netaif run` calls run() below; sweeps, baselines and export have their own entry points
+(`sweeps.sweep`, `baselines.train`, `netaif_jax.export_controller`). Nothing here compiles
+before the config is validated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+from typing import Any, Dict, Optional, Union
+
+
+@dataclasses.dataclass
+class RunResult:
+    """What a NetAIF run returns: its resolved config, summary, per-env table and arrays.
+
+    arrays: numpy per-env arrays [B] (final_error_deg, converged, iterations_to_convergence,
+    failure_class, grasp_lost_at, ...) and the error trace [T/trace_every, B].
+    """
+
+    config: Any
+    summary: Dict[str, Any]
+    per_env: Any
+    arrays: Dict[str, Any]
+    out: Optional[str] = None
+
+    def table(self) -> str:
+        """The per-shape result table (error, accuracy, converged share, failure classes)."""
+        from netaif_jax.cli_run import format_table
+        return format_table(self.summary)
+
+
+def resolve_config(config=None, **overrides):
+    """A validated RunConfig from a RunConfig, a dict, a JSON file path or None (the defaults),
+    with dotted overrides (`**{"network.threshold": 0.3}`)."""
+    from netaif_jax.config import RunConfig
+    if config is None:
+        base = RunConfig()
+    elif isinstance(config, RunConfig):
+        base = config
+    elif isinstance(config, dict):
+        base = RunConfig.from_dict(config)
+    else:
+        with open(config) as f:
+            base = RunConfig.from_dict(json.load(f))
+    return base.replace(**overrides) if overrides else base
+
+
+def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None, progress: bool = True,
+        checkpoint_every: int = 0, resume: bool = False, writes: bool = True, **overrides) -> RunResult:
+    """Runs NetAIF on a batch of valve envs: config in, results out.
+
+    config: RunConfig, dict, JSON path or None (defaults); overrides: dotted RunConfig fields.
+    out: folder for config.json (written first), summary.json, per_env.parquet and, with
+    checkpoint_every (iterations, a multiple of the chunk), orbax checkpoints; resume: continue
+    from the latest checkpoint in out. writes: False on the non-zero processes of a
+    jax.distributed job (every process computes, one writes).
+    """
+    run_config = resolve_config(config, **overrides)
+    if (checkpoint_every or resume) and not out:
+        from envs.config_util import fail
+        fail("out", out, "checkpoints need an output folder")
+    chunk = min(run_config.chunk, run_config.iterations)
+    if checkpoint_every and checkpoint_every % chunk:
+        from envs.config_util import fail
+        fail("checkpoint_every", checkpoint_every, f"must be a positive multiple of the chunk ({chunk} iterations)")
+    from netaif_jax import runtime
+    runtime.configure()
+    import jax
+    import numpy as np
+    import pandas as pd
+    from tqdm import tqdm
+    from envs.valve.config import SHAPES
+    from netaif_jax import metrics, rollout
+
+    experiment = rollout.Experiment(run_config)  # validates topology and devices before compiling
+    if out and writes:
+        os.makedirs(out, exist_ok=True)
+        with open(os.path.join(out, "config.json"), "w") as f:
+            f.write(run_config.to_json())
+    bar = tqdm(total=run_config.iterations, desc="iterations", unit="it", file=sys.stderr,
+               disable=not progress or not writes)
+    start, on_chunk = None, None
+    if resume or checkpoint_every:
+        from netaif_jax import checkpoint
+        checkpoint_dir = os.path.join(out, "checkpoints")
+    if resume:
+        if checkpoint.latest_step(checkpoint_dir) is None:
+            print(f"netaif run: resume: no checkpoint in {checkpoint_dir}, starting fresh", file=sys.stderr)
+        else:
+            params, carry, done, _ = checkpoint.restore(checkpoint_dir, experiment)
+            from envs.config_util import fail
+            if done > run_config.iterations:
+                fail("iterations", run_config.iterations, f"must be >= the {done} iterations the checkpoint has done")
+            if (run_config.iterations - done) % chunk:
+                fail("chunk", run_config.chunk, f"must divide the {run_config.iterations - done} iterations left "
+                     "after the checkpoint")
+            print(f"netaif run: resuming at iteration {done} from {checkpoint_dir}", file=sys.stderr)
+            start = (params, carry, done)
+            bar.update(done)
+    if checkpoint_every:
+        mgr = checkpoint.manager(checkpoint_dir)
+        counts = experiment.topology.counts()
+
+        def on_chunk(params, carry, done):
+            if done % checkpoint_every == 0 or done == run_config.iterations:
+                checkpoint.save(mgr, done, params, carry, run_config, counts)
+
+    result = rollout.run_chunks(experiment, jax.random.PRNGKey(run_config.seed), progress=bar,
+                                start=start, on_chunk=on_chunk)
+    bar.close()
+
+    summary = {"config": run_config.to_dict(), "method": "netaif"}
+    summary.update(metrics.summarize_by_shape(result, run_config.env.target_deg))
+    summary["network"] = experiment.topology.counts()
+    summary["flops"] = {
+        "estimate": "XLA cost analysis, pre-fusion, one scan body times iterations",
+        "network_per_iteration": result["flops_network_per_iteration"],
+        "network_and_physics_per_iteration": result["flops_total_per_iteration"],
+        "per_iteration": result["flops_network_per_iteration"],
+        "total": result["flops_network_per_iteration"] * run_config.iterations,
+        "total_with_physics": result["flops_total_per_iteration"] * run_config.iterations,
+    }
+    summary["wall_s"] = result["wall_s"]
+    summary["compile_s"] = result["compile_s"]
+    resumed_from = start[2] if start is not None else 0
+    summary["resumed_from_iteration"] = resumed_from
+    summary["env_steps_per_s"] = run_config.envs * (run_config.iterations - resumed_from) / max(result["wall_s"], 1e-9)
+    summary["physics_steps_per_s"] = summary["env_steps_per_s"] * run_config.env.scene.n_substeps
+    summary["device"] = jax.devices()[0].device_kind
+    summary["devices"] = experiment.n_devices
+    summary["processes"] = jax.process_count()
+    summary["exact_cpu_mode"] = runtime.is_exact()
+    summary["jax_version"] = jax.__version__
+    per_env = pd.DataFrame({
+        "env": np.arange(run_config.envs),
+        "shape": [SHAPES[i] for i in result["shape_id"]],
+        "final_error_deg": result["final_error_deg"],
+        "converged": result["converged"],
+        "iterations_to_convergence": result["iterations_to_convergence"],
+        "resets_total": result["resets_total"],
+        "failed": result["failed"],
+        "failure_class": [metrics.FAILURE_CLASSES[i] for i in result["failure_class"]],
+        "grasp_lost_at": result["grasp_lost_at"],
+        "max_error_deg": result["max_error_deg"],
+    })
+    if out and writes:
+        with open(os.path.join(out, "summary.json"), "w") as f:
+            json.dump(summary, f, indent=2, sort_keys=True)
+        per_env.to_parquet(os.path.join(out, "per_env.parquet"), index=False)
+    arrays = {k: v for k, v in result.items() if isinstance(v, np.ndarray)}
+    return RunResult(run_config, summary, per_env, arrays, out)
