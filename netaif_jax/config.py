@@ -54,6 +54,11 @@ class NetworkConfig(_Config):
       essential_interval iterations, if |error| has not shrunk by essential_shrink and is
       still above essential_floor: "network" redraws every weight; "channel" redraws the
       weights leaving that error input and entering the matching output.
+    essential_growth: a second, every-iteration essential test (0: off). A channel whose |error|
+      rises above (1 + essential_growth) x its smallest |error| since its last essential redraw (and
+      above essential_floor) is redrawn at once: a configuration that drives an error away is
+      thrown out within a few iterations, before it pulls the grip off the handle, instead of
+      at the next interval test.
     essential_patience: how many essential tests in a row a channel (or, for "network", the
       whole error) must fail before its weights are redrawn. 1 is Ashby's immediate step;
       more lets a configuration that already holds its errors near their floor ride out a
@@ -80,6 +85,7 @@ class NetworkConfig(_Config):
     essential_shrink: float = 0.1
     essential_floor: float = 0.01            # errors below this count as fine (control-law units)
     essential_patience: int = 1              # failed tests in a row before a redraw
+    essential_growth: float = 0.0            # every-iteration bound on error growth (0: off)
 
     def __post_init__(self):
         if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:
@@ -116,6 +122,7 @@ class NetworkConfig(_Config):
         check_range("network.essential_shrink", self.essential_shrink, -1.0, 1.0)
         check_range("network.essential_floor", self.essential_floor, 0.0)
         check_positive_int("network.essential_patience", self.essential_patience)
+        check_range("network.essential_growth", self.essential_growth, 0.0)
 
 
 @dataclasses.dataclass(frozen=True)

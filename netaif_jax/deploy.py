@@ -137,6 +137,7 @@ class Network:
         self.essential_shrink, self.essential_floor = f32(o["essential_shrink"]), f32(o["essential_floor"])
         # Added after format 1 shipped: files without it mean Ashby's immediate step (1).
         self.essential_patience = int(o.get("essential_patience", 1))
+        self.essential_growth = f32(o.get("essential_growth", 0.0))
         self.src = tensors["edge_src"].astype(np.intp)
         self.dst = tensors["edge_dst"].astype(np.intp)
         n_forward = int(np.sum(self.dst < self.n_hidden))  # edges into hidden nodes come first
@@ -160,6 +161,8 @@ class Network:
         self.exported = {k: tensors[f"exported_{k}"] for k in ("hidden", "output", "essential_reference")}
         self.exported["essential_strikes"] = tensors.get(
             "exported_essential_strikes", np.zeros(self.n_inputs, np.int32)).astype(np.int32)
+        self.exported["essential_best"] = tensors.get(
+            "exported_essential_best", np.full(self.n_inputs, np.inf, np.float32)).astype(np.float32)
         self.exported["refractory"] = zeros_if_empty(tensors["exported_refractory"].astype(np.int32))
         self.exported_iteration = int(manifest.get("exported_iteration", 0))
         self.rng = np.random.default_rng(seed)
@@ -183,6 +186,7 @@ class Network:
             self.output = self.exported["output"].astype(np.float32).copy()
             self.reference = self.exported["essential_reference"].astype(np.float32).copy()
             self.strikes = self.exported["essential_strikes"].copy()
+            self.best = self.exported["essential_best"].copy()
             self.refractory = self.exported["refractory"].astype(np.int32).copy()
             self.iteration = self.exported_iteration
         else:
@@ -190,6 +194,7 @@ class Network:
             self.output = np.zeros(self.n_outputs, np.float32)
             self.reference = np.zeros(self.n_inputs, np.float32)
             self.strikes = np.zeros(self.n_inputs, np.int32)
+            self.best = np.full(self.n_inputs, np.inf, np.float32)
             self.refractory = np.zeros(self.n_edges, np.int32)
             self.iteration = 0
         self.resets_total = 0
@@ -230,8 +235,10 @@ class Network:
         reset = np.greater(signal, self.threshold, out=self._reset)
         if self.test_interval:
             reset &= self.refractory == 0
-        if self.essential_test != "none" and self.iteration > 0 and self.iteration % self.essential_interval == 0:
-            reset |= self._essential(inputs)
+        if self.essential_test != "none":
+            due = self.iteration > 0 and self.iteration % self.essential_interval == 0
+            if due or self.essential_growth > 0:  # the growth bound is tested every iteration
+                reset |= self._essential(inputs, due)
         idx = reset.nonzero()[0]
         if idx.size:
             if candidates is None:
@@ -264,24 +271,30 @@ class Network:
         self.resets_total += self.resets_last
         return command
 
-    def _essential(self, inputs: np.ndarray) -> np.ndarray:
-        """Edges Ashby's essential-variable test redraws at this (test) iteration
-        (see network._essential_redraw); step calls it every essential_interval iterations."""
-        none = np.zeros(self.n_edges, bool)
+    def _essential(self, inputs: np.ndarray, due: bool = True) -> np.ndarray:
+        """Edges Ashby's essential-variable tests redraw at this iteration (see
+        network._essential_redraw): the interval test when `due`, the growth bound always."""
         magnitude = np.abs(inputs)
-        keep = np.float32(1.0) - self.essential_shrink
-        reference = self.reference
-        self.reference = magnitude.copy()
-        if self.essential_test == "network":
-            norm = np.linalg.norm(inputs)
-            failed = np.full(self.n_inputs, (norm > self.essential_floor) & (norm > keep * np.linalg.norm(reference)))
-        else:
-            failed = (magnitude > self.essential_floor) & (magnitude > keep * reference)
-        self.strikes = np.where(failed, self.strikes + 1, 0).astype(np.int32)
-        bad = self.strikes >= self.essential_patience
+        bad = np.zeros(self.n_inputs, bool)
+        if due:
+            keep = np.float32(1.0) - self.essential_shrink
+            reference = self.reference
+            self.reference = magnitude.copy()
+            if self.essential_test == "network":
+                norm = np.linalg.norm(inputs)
+                failed = np.full(self.n_inputs, (norm > self.essential_floor) & (norm > keep * np.linalg.norm(reference)))
+            else:
+                failed = (magnitude > self.essential_floor) & (magnitude > keep * reference)
+            self.strikes = np.where(failed, self.strikes + 1, 0).astype(np.int32)
+            bad = self.strikes >= self.essential_patience
+        size = np.full(self.n_inputs, np.linalg.norm(inputs), np.float32) if self.essential_test == "network" \
+            else magnitude
+        if self.essential_growth > 0:
+            bad = bad | ((size > self.essential_floor) & (size > (np.float32(1.0) + self.essential_growth) * self.best))
         self.strikes[bad] = 0
+        self.best = np.where(bad, size, np.minimum(self.best, size)).astype(np.float32)
         if self.essential_test == "network":
-            return none | bool(bad[0])
+            return np.full(self.n_edges, bool(bad[0]))
         bad_padded = np.append(bad, False)  # index -1: edges no channel owns
         return bad_padded[self.edge_input_channel] | bad_padded[self.edge_output_channel]
 

@@ -109,6 +109,7 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
         "exported_output": np.asarray(state.output, np.float32),
         "exported_essential_reference": np.asarray(state.essential_reference, np.float32),
         "exported_essential_strikes": np.asarray(state.essential_strikes, np.int32),
+        "exported_essential_best": np.asarray(state.essential_best, np.float32),
         "exported_refractory": (gather(blocks, state.refractory_ih, state.refractory_hh, state.refractory_ho)
                                 if run.network.test_interval else np.zeros(0)).astype(np.int32),
     }
@@ -123,7 +124,7 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
         "options": {**network.Choices.of(net)._asdict(),
                     **{k: getattr(net, k) for k in ("threshold", "weight_scale", "output_gain", "hidden_clip",
                                                     "test_interval", "essential_interval", "essential_shrink",
-                                                    "essential_floor", "essential_patience")}},
+                                                    "essential_floor", "essential_patience", "essential_growth")}},
         "control_law": {"task": env_cfg.task, **run.control_law.to_dict()},
         "kinematics": kinematics(experiment.env.mj_model, experiment.env.index),
         "observation": {"fields": [list(f) for f in OBSERVATION_FIELDS],

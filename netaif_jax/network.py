@@ -50,6 +50,7 @@ class NetworkParams:
     essential_shrink: jax.Array   # []
     essential_floor: jax.Array    # []
     essential_patience: jax.Array  # [] int32
+    essential_growth: jax.Array   # [] (0: the every-iteration growth test is off)
     uniselector_table: jax.Array  # [U] values a uniselector steps through
 
 
@@ -70,6 +71,7 @@ class NetworkState:
     output: jax.Array             # [O] outputs of the previous iteration
     essential_reference: jax.Array  # [I] |error| at the last essential-variable check
     essential_strikes: jax.Array  # [I] int32, essential tests failed in a row per channel
+    essential_best: jax.Array     # [I] smallest |error| per channel since its last essential redraw
     iteration: jax.Array          # [] int32
     key: jax.Array                # this network's own PRNG key; step t uses fold_in(key, t)
     resets_total: jax.Array       # [] int32, weights redrawn so far
@@ -88,7 +90,8 @@ def make_params(config: NetworkConfig, topology: Topology, key: jax.Array) -> Ne
         hidden_clip=f32(config.hidden_clip), test_interval=jnp.asarray(config.test_interval, jnp.int32),
         essential_interval=jnp.asarray(config.essential_interval, jnp.int32),
         essential_shrink=f32(config.essential_shrink), essential_floor=f32(config.essential_floor),
-        essential_patience=jnp.asarray(config.essential_patience, jnp.int32), uniselector_table=table)
+        essential_patience=jnp.asarray(config.essential_patience, jnp.int32),
+        essential_growth=f32(config.essential_growth), uniselector_table=table)
 
 
 def new_weight_value(key: jax.Array, shape: Tuple[int, ...], params: NetworkParams,
@@ -127,7 +130,7 @@ def init_state(params: NetworkParams, key: jax.Array, choices: Choices) -> Netwo
         refractory_ih=zeros_int(shapes[0]), refractory_hh=zeros_int(shapes[1]),
         refractory_ho=zeros_int(shapes[2]),
         hidden=jnp.zeros(n_hidden), output=jnp.zeros(n_out), essential_reference=jnp.zeros(n_in),
-        essential_strikes=zeros_int(n_in),
+        essential_strikes=zeros_int(n_in), essential_best=jnp.full(n_in, jnp.inf),
         iteration=jnp.zeros((), jnp.int32), key=k_run,
         resets_total=jnp.zeros((), jnp.int32), resets_last=jnp.zeros((), jnp.int32))
 
@@ -154,7 +157,7 @@ def associated_signals(state: NetworkState, inputs: jax.Array, choices: Choices)
 def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Array,
                       choices: Choices):
     """Ashby's essential-variable test: which weights to redraw now ([I,H], [H,H], [H,O] bools),
-    the new reference [I] and the new strike counts [I]."""
+    the new reference [I], strike counts [I] and best |error| since each channel's redraw [I]."""
     n_in, n_hidden = params.mask_ih.shape
     n_out = params.mask_ho.shape[1]
     due = (state.iteration > 0) & (state.iteration % params.essential_interval == 0)
@@ -162,7 +165,8 @@ def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Ar
     if choices.essential_test == "none":
         no = jnp.zeros((), bool)
         return (jnp.broadcast_to(no, (n_in, n_hidden)), jnp.broadcast_to(no, (n_hidden, n_hidden)),
-                jnp.broadcast_to(no, (n_hidden, n_out))), state.essential_reference, state.essential_strikes
+                jnp.broadcast_to(no, (n_hidden, n_out))), state.essential_reference, state.essential_strikes, \
+            state.essential_best
     reference = jnp.where(due, magnitude, state.essential_reference)
     if choices.essential_test == "network":
         norm = jnp.linalg.norm(inputs)
@@ -175,15 +179,24 @@ def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Ar
     # A test that passes clears the strikes; a redraw starts the count again.
     strikes = jnp.where(due, jnp.where(failed, state.essential_strikes + 1, 0), state.essential_strikes)
     bad = due & (strikes >= params.essential_patience)
+    # The every-iteration growth bound (essential_growth > 0), against the best since the last redraw.
+    if choices.essential_test == "network":
+        size, best = jnp.broadcast_to(jnp.linalg.norm(inputs), (n_in,)), state.essential_best
+    else:
+        size, best = magnitude, state.essential_best
+    grew = (params.essential_growth > 0) & (size > params.essential_floor) & (
+        size > (1.0 + params.essential_growth) * best)
+    bad = bad | grew
     strikes = jnp.where(bad, 0, strikes)
+    best = jnp.where(bad, size, jnp.minimum(best, size))
     if choices.essential_test == "network":
         bad_all = bad[0]
         return (jnp.broadcast_to(bad_all, (n_in, n_hidden)), jnp.broadcast_to(bad_all, (n_hidden, n_hidden)),
-                jnp.broadcast_to(bad_all, (n_hidden, n_out))), reference, strikes
+                jnp.broadcast_to(bad_all, (n_hidden, n_out))), reference, strikes, best
     # "channel": error input i is the desired change of motor command i.
     bad_out = jnp.zeros(n_out, bool).at[:min(n_in, n_out)].set(bad[:min(n_in, n_out)])
     return (jnp.broadcast_to(bad[:, None], (n_in, n_hidden)), jnp.zeros((n_hidden, n_hidden), bool),
-            jnp.broadcast_to(bad_out[None, :], (n_hidden, n_out))), reference, strikes
+            jnp.broadcast_to(bad_out[None, :], (n_hidden, n_out))), reference, strikes, best
 
 
 class Candidates(NamedTuple):
@@ -231,7 +244,7 @@ def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Arra
     """
     inputs = prediction_error
     signals = associated_signals(state, inputs, choices)
-    essential, reference, strikes = _essential_redraw(params, state, inputs, choices)
+    essential, reference, strikes, best = _essential_redraw(params, state, inputs, choices)
 
     masks = (params.mask_ih, params.mask_hh, params.mask_ho)
     weights = (state.w_ih, state.w_hh, state.w_ho)
@@ -265,5 +278,6 @@ def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Arra
         position_ih=new_pos[0], position_hh=new_pos[1], position_ho=new_pos[2],
         refractory_ih=new_ref[0], refractory_hh=new_ref[1], refractory_ho=new_ref[2],
         hidden=hidden, output=output, essential_reference=reference, essential_strikes=strikes,
+        essential_best=best,
         iteration=state.iteration + 1, resets_total=state.resets_total + resets, resets_last=resets)
     return new_state, command

@@ -98,6 +98,21 @@ def test_essential_patience_counts_failed_tests_in_a_row(patience, expected):
     assert int(state.essential_strikes[0]) == (0 if patience == 1 else 1)
 
 
+def test_essential_growth_redraws_a_channel_the_moment_its_error_grows_past_the_bound():
+    """Every-iteration bound: |error| above 1.5 x its best since the last redraw -> redraw now."""
+    params, state, choices = _three_node(threshold=1e6, essential_test="channel", essential_interval=1000,
+                                         essential_floor=0.01, essential_growth=0.5)
+    redrawn, previous = [], float(state.w_ih[0, 0])
+    for e in (1.0, 0.8, 0.9, 1.3, 1.3, 0.005, 0.05):
+        state, _ = network.step(params, state, jnp.array([e]), choices)
+        redrawn.append(float(state.w_ih[0, 0]) != previous)
+        previous = float(state.w_ih[0, 0])
+    # best 1.0, 0.8, 0.8; 1.3 > 1.2 redraws and restarts the best at 1.3; 0.005 sets it lower, and
+    # 0.05 > 1.5 x 0.005 is above the floor (0.01): a redraw too.
+    assert redrawn == [False, False, False, True, False, False, True]
+    assert float(state.essential_best[0]) == pytest.approx(0.05)
+
+
 def test_uniselector_steps_through_its_table():
     params, state, choices = _three_node(threshold=0.1, weight_distribution="uniselector",
                                          uniselector_positions=5)

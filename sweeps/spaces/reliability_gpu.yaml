@@ -40,3 +40,5 @@ control_law.angle_gain:
   loguniform: [0.3, 3.0]
 control_law.position_gain:
   loguniform: [0.3, 3.0]
+network.essential_growth:
+  choice: [0.0, 0.1, 0.3, 1.0]
