@@ -1,0 +1,130 @@
+"""`baselines.train(...)`: train (where the method trains) and evaluate a baseline from a script.
+
+`netaif baseline` calls the same function. The evaluation is the shared harness
+(baselines/evaluate.py) on the same env config, with the same metrics and summary keys as
+`netaif run`, plus training_iterations, training_tflops and model_bytes.
+
+    from baselines import train
+    summary = train("pd", shape="all", eval_envs=3, eval_iterations=300, out="runs/pd")
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from typing import Dict, Optional, Sequence
+
+from baselines.cli import METHODS, _write_summary
+
+
+def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = "default", deviation: float = 0.0,
+          timesteps: int = 2_000_000, envs: int = 256, episode_length: int = 0, eval_envs: int = 12,
+          eval_iterations: int = 1000, eval_cases: Sequence[str] = (), eval_deviation: Optional[float] = None,
+          tolerance_deg: float = 0.5, seed: int = 0, overrides: Optional[Dict] = None, out: str = "runs/baseline",
+          progress_log: bool = True) -> dict:
+    """Trains `method` (ppo, sac, sac-noise, sac-her, sac-her-noise; pd needs no training) on the
+    valve env, checkpoints the policy, evaluates it, writes OUT/summary.json and returns it.
+
+    overrides: brax trainer arguments (e.g. {"learning_rate": 3e-4}); eval_cases: also evaluate
+    under these randomization cases at eval_deviation (default: the training deviation).
+    """
+    eval_cases = list(eval_cases)
+    from envs.config_util import check_choice, check_positive_int
+    from envs.valve.config import ValveConfig
+    check_choice("method", method, METHODS)
+    check_positive_int("envs", envs)
+    check_positive_int("timesteps", timesteps)
+    check_positive_int("eval_iterations", eval_iterations)
+    from envs.valve.config import CASES
+    for eval_case in eval_cases:
+        check_choice("eval_cases", eval_case, CASES)
+    env_config = ValveConfig(task=task, shape="mixed" if shape == "all" else shape,
+                             case=case, deviation=deviation)
+    from netaif_jax import runtime
+    runtime.configure()
+    import jax
+    import jax.numpy as jnp
+    import envs as env_registry  # not `envs`: that is the training env count here
+    from baselines import evaluate
+    from netaif_jax.config import ControlLawConfig
+
+    env = env_registry.make("valve", env_config)
+    os.makedirs(out, exist_ok=True)
+    law = ControlLawConfig()
+    hyper, training_iterations, wall_train, model_bytes = {}, 0, 0.0, 0
+    curve = []  # per brax evaluation: env steps, eval reward, summed |error|, training steps/s
+    if method == "pd":
+        from baselines import pd
+        pd_config = pd.PDConfig()
+        policy = pd.make_policy(env, pd_config, law)
+        init_state = lambda key: jnp.zeros((), jnp.int32)
+        hyper = {"kp": pd_config.kp, "kd": pd_config.kd, "control_law": law.to_dict()}
+        model_bytes = 8  # two float32 gains
+    else:
+        from baselines import rl
+        extra_overrides = overrides
+        overrides = dict(num_timesteps=timesteps, num_envs=envs)
+        if episode_length:
+            overrides["episode_length"] = episode_length
+        overrides.update(extra_overrides or {})
+
+
+        def progress(step, metrics):
+            error = float(metrics.get("eval/episode_angle_error_deg", float("nan")))
+            reward = float(metrics.get("eval/episode_reward", float("nan")))
+            sps = float(metrics.get("training/sps", float("nan")))
+            curve.append({"env_steps": int(step), "eval_reward": reward, "eval_summed_error_deg": error,
+                          "training_env_steps_per_s": sps})
+            if progress_log:
+                print(f"[{method}] steps {step:>10,}  reward {reward:9.2f}  summed |error| {error:9.1f} deg  "
+                      f"{sps:9.0f} steps/s", file=sys.stderr, flush=True)
+
+        make_policy, params, hyper, wall_train = rl.train(method, env, seed, overrides, progress)
+        training_iterations = int(hyper["num_timesteps"])
+        model_bytes = rl.param_bytes(params)
+        from netaif_jax import checkpoint
+        checkpoint.save_policy(os.path.join(out, "policy_checkpoint"), training_iterations, params,
+                               {"method": method, "hyperparameters": json.loads(json.dumps(hyper, default=str)),
+                                "env": env_config.to_dict(), "seed": seed})
+        policy = rl.policy_for_evaluation(make_policy, params)
+        init_state = lambda key: key
+
+    eval_deviation = deviation if eval_deviation is None else eval_deviation
+    flops = None
+    if method != "pd":
+        from baselines import models
+        flops = models.training_flops(method, hyper, env.observation_size, env.action_size)
+    summary = {"method": method, "config": {"env": env_config.to_dict(), "hyperparameters": hyper,
+                                                  "seed": seed, "eval_envs": eval_envs,
+                                                  "eval_iterations": eval_iterations,
+                                                  "eval_cases": eval_cases, "eval_deviation": eval_deviation,
+                                                  "tolerance_deg": tolerance_deg},
+               "training_iterations": training_iterations,
+               "training_curve": curve,
+               # brax times each epoch after it ran; the first epoch includes compilation.
+               "training_env_steps_per_s": curve[-1]["training_env_steps_per_s"] if len(curve) > 1 else None,
+               "training_tflops": None if flops is None else flops["tflops"],
+               "training_flops_estimate": flops,
+               "model_bytes": model_bytes,
+               "training_wall_s": wall_train,
+               "device": jax.devices()[0].device_kind,
+               "evaluated": False}
+    _write_summary(out, summary)  # the trained policy is usable even if evaluation is cut short
+
+    result = evaluate.evaluate(env_config, policy, init_state, eval_envs, eval_iterations,
+                               jax.random.PRNGKey(seed + 1), tolerance_deg, env=env)
+    summary.update(evaluate.summary(result, env_config.target_deg))
+    summary.update(wall_s=result["wall_s"], compile_s=result["compile_s"])
+    # The same policy under other randomization cases (paper Table 3): same envs count, key
+    # and budget; each case's models are values of the same compiled program's inputs.
+    summary["per_case"] = {}
+    for case in eval_cases:
+        case_config = env_config.replace(case=case, deviation=eval_deviation)
+        case_result = evaluate.evaluate(case_config, policy, init_state, eval_envs, eval_iterations,
+                                        jax.random.PRNGKey(seed + 1), tolerance_deg,
+                                        env=env_registry.make("valve", case_config))
+        summary["per_case"][case] = evaluate.summary(case_result, case_config.target_deg)
+    summary["evaluated"] = True
+    _write_summary(out, summary)
+    return summary

@@ -1,0 +1,25 @@
+"""The README's example scripts (scripts/examples/) run end to end at a tiny size, so they never rot."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.mark.parametrize("script, extra, expect", [
+    ("run_netaif.py", [], "failure classes:"),
+    ("sweep_from_script.py", [], "converged_fraction"),
+    ("train_baseline.py", ["--method", "pd"], "pd: median final error"),
+    ("export_and_deploy.py", [], "deployed steps"),
+])
+def test_example_runs(script, extra, expect, tmp_path):
+    out = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "examples", script), "--tiny",
+                          "--out", str(tmp_path / "out"), *extra], cwd=ROOT, capture_output=True, text=True,
+                         timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert expect in out.stdout, out.stdout[-2000:]
