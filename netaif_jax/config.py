@@ -65,27 +65,29 @@ class NetworkConfig(_Config):
       test or two of contact noise instead of being thrown away.
     """
 
-    # Defaults: the best of the first option scan on an H200 (docs/explore_options_v1_h200.json):
-    # one hidden layer split into per-channel blocks (stride 7), no feedback.
-    hidden_widths: Tuple[int, ...] = (7,)
+    # Defaults: the 2026-12-13 GPU sweep's best (docs/sweep_best_config.json: 13-26% of 1,024
+    # seeds per shape failed, against 27-54% for the option scan's defaults before it), plus the
+    # every-iteration growth bound (essential_growth 0.3), which cut failures on the CPU checks
+    # of issue 15 (README, "Reliability"). One hidden layer of 14 in per-channel blocks.
+    hidden_widths: Tuple[int, ...] = (14,)
     strides: Tuple[int, ...] = (7, 7)        # input->h1, h1->h2, ..., hL->output (or one for all)
     feedback: bool = False                   # backward links between hidden layers + recurrence within
     padded_hidden: int = 0                   # pad the hidden block to this many nodes (0: exact)
     signal_rule: str = "carried"
-    threshold: float = 0.5
-    test_interval: int = 0
+    threshold: float = 2.3869126169996964
+    test_interval: int = 19
     weight_distribution: str = "uniform"
-    weight_scale: float = 1.0                # U(-s, s), N(0, s^2) or a uniselector table within [-s, s]
+    weight_scale: float = 1.8094038092220617  # U(-s, s), N(0, s^2) or a uniselector table within [-s, s]
     uniselector_positions: int = 25
-    output_gain: float = 10.0
+    output_gain: float = 3.123661707029161
     output_mapping: str = "clip"             # motor command = clip/tanh(gain * output) in [-1, 1]
     hidden_clip: float = 10.0                # bound on hidden signals (0: none, the literal linear net)
     essential_test: str = "channel"
-    essential_interval: int = 40
-    essential_shrink: float = 0.1
+    essential_interval: int = 20
+    essential_shrink: float = 0.052009261874424006
     essential_floor: float = 0.01            # errors below this count as fine (control-law units)
     essential_patience: int = 1              # failed tests in a row before a redraw
-    essential_growth: float = 0.0            # every-iteration bound on error growth (0: off)
+    essential_growth: float = 0.3            # every-iteration bound on error growth (0: off)
 
     def __post_init__(self):
         if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:
@@ -134,7 +136,7 @@ class ControlLawConfig(_Config):
     drives the PD baseline, and RL agents observe the same goal (target angle and error).
     """
 
-    angle_gain: float = 1.0          # scales the valve angle error (rad)
+    angle_gain: float = 0.7715506610215502  # scales the valve angle error (rad); the GPU sweep's best
     position_gain: float = 1.0       # scales the grip-to-handle position error (m) before IK
     damping: float = 0.05            # damped least squares regulariser of the arm Jacobian
     gripper_gain: float = 20.0       # scales the gripper opening error (m)

@@ -57,7 +57,7 @@ def test_checkpoint_round_trip_is_bit_exact(uninterrupted):
         params, carry, done, record = checkpoint.restore(str(directory), experiment, step=step,
                                                          template=saved[step])
         assert done == step and record["iterations_done"] == step
-        assert record["topology"] == {"nodes": 21, "connections": 14, "bytes": 196}
+        assert record["topology"] == {"nodes": 28, "connections": 28, "bytes": 336}
         assert RunConfig.from_dict(record["config"]) == experiment.run
         _leaves_equal(params, saved[step][0])
         _leaves_equal(carry, saved[step][1])  # env state, network state (incl. keys), law state, ...

@@ -60,9 +60,9 @@ def test_export_picks_the_best_env_and_writes_a_small_checked_file(pipeline):
     assert manifest["source"]["env_index"] == int(np.argmin(final))
     assert manifest["source"]["final_error_deg"] == pytest.approx(float(final.min()))
     assert manifest["source"]["config_sha256"] == export.config_sha256(TRAIN)
-    assert manifest["topology"]["connections"] == 14 == tensors["weights"].size
+    assert manifest["topology"]["connections"] == 28 == tensors["weights"].size
     # Weights as the paper counts them: 8 bytes a connection (float32 + two int16 indices).
-    assert tensors["weights"].nbytes + tensors["edge_src"].nbytes + tensors["edge_dst"].nbytes == 8 * 14
+    assert tensors["weights"].nbytes + tensors["edge_src"].nbytes + tensors["edge_dst"].nbytes == 8 * 28
     assert os.path.getsize(pipeline["artifact"]) < 16_304
     # The file is a standard safetensors file.
     from safetensors.numpy import load_file

@@ -30,7 +30,7 @@ def test_run_writes_resolved_config_summary_and_per_env_rows(cli_run):
         assert key in summary, key
     assert set(summary["final_error_deg"]) == {"mean", "median", "p95", "max"}
     assert set(summary["per_shape"]) == {"square", "triangle", "circle"}
-    assert summary["network"] == {"nodes": 21, "connections": 14, "bytes": 196}
+    assert summary["network"] == {"nodes": 28, "connections": 28, "bytes": 336}
     assert summary["flops"]["per_iteration"] > 0 and summary["flops"]["total"] == pytest.approx(
         40 * summary["flops"]["per_iteration"])
     config = RunConfig.from_dict(summary["config"])
@@ -69,13 +69,15 @@ def test_bad_run_options_fail_before_compiling(capsys):
     assert "network.strides[0]" in capsys.readouterr().err
 
 
-def test_netaif_turns_grasped_square_valves_inside_tolerance():
-    """End to end on the real scene: 3 grasped square valves, default options, 2,000 iterations."""
-    run = RunConfig(envs=3, iterations=2000, chunk=500, seed=0)
-    assert run.env.shape == "square" and run.env.task == "turn"
+def test_netaif_defaults_turn_every_shape_inside_tolerance():
+    """End to end on the real scene with the library defaults: one grasped valve of each
+    shape (square, triangle, circle), 2,000 iterations, all inside 0.5 deg, none failing."""
+    run = RunConfig(envs=3, iterations=2000, chunk=500, seed=0).replace(**{"env.shape": "mixed"})
+    assert run.env.task == "turn"
     result = rollout.run_chunks(rollout.Experiment(run), jax.random.PRNGKey(run.seed))
-    assert result["converged"].all(), result["final_error_deg"]
+    assert sorted(result["shape_id"]) == [0, 1, 2]
+    assert result["converged"].all(), (result["final_error_deg"], result["failure_class"])
     assert result["final_error_deg"].max() < run.tolerance_deg
     assert (result["iterations_to_convergence"] > 0).all()
     assert (result["iterations_to_convergence"] <= run.iterations).all()
-    assert not result["failed"].any()
+    assert not result["failed"].any() and (result["failure_class"] == 0).all()
