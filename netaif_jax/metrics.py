@@ -7,10 +7,9 @@ Table 3 shows values above 100%; ours never can).
 
 from __future__ import annotations
 
-from typing import Dict
+from typing import Dict, NamedTuple
 
 import numpy as np
-from flax import struct
 
 from envs.valve.config import SHAPES
 
@@ -99,9 +98,9 @@ def compiled_flops(compiled) -> float:
     return float((analysis or {}).get("flops", 0.0))
 
 
-@struct.dataclass
-class Outcome:
+class Outcome(NamedTuple):
     """Per-env failure bookkeeping carried through a rollout: a few numbers per env, no trace.
+    (A NamedTuple, so it is a JAX pytree while this module imports no JAX for NumPy users.)
 
     grasp_lost_at: [B] int32, first iteration the grip site was farther than the run's
     grasp_lost_m from the handle while the env was meant to hold it (-1: never).
