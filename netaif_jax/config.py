@@ -136,7 +136,7 @@ class ControlLawConfig(_Config):
     drives the PD baseline, and RL agents observe the same goal (target angle and error).
     """
 
-    angle_gain: float = 0.7715506610215502  # scales the valve angle error (rad); the GPU sweep's best
+    angle_gain: float = 1.0          # scales the valve angle error (rad)
     position_gain: float = 1.0       # scales the grip-to-handle position error (m) before IK
     damping: float = 0.05            # damped least squares regulariser of the arm Jacobian
     gripper_gain: float = 20.0       # scales the gripper opening error (m)
@@ -163,7 +163,10 @@ class RunConfig(_Config):
 
     env: ValveConfig = dataclasses.field(default_factory=ValveConfig)
     network: NetworkConfig = dataclasses.field(default_factory=NetworkConfig)
-    control_law: ControlLawConfig = dataclasses.field(default_factory=ControlLawConfig)
+    # NetAIF's law: the GPU sweep's angle gain (docs/sweep_best_config.json). The neutral
+    # ControlLawConfig() (angle gain 1) stays what the PD baseline and its measured numbers use.
+    control_law: ControlLawConfig = dataclasses.field(
+        default_factory=lambda: ControlLawConfig(angle_gain=0.7715506610215502))
     envs: int = 12
     iterations: int = 2000
     seed: int = 0
