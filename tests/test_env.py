@@ -385,3 +385,37 @@ def test_importing_the_env_prints_nothing_on_stdout():
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout == "", out.stdout
+
+
+@pytest.mark.slow  # compiles a second reset with the full mjx.forward (~35 s on 2 cores)
+def test_reset_without_the_solver_steps_exactly_as_a_full_forward(turn_env, turn_batch):
+    """reset_with computes positions only (kinematics + com_pos); the trajectory after it is
+    bit-identical to one started from a full mjx.forward, because mjx.step recomputes the rest."""
+    import jax.numpy as jnp
+    from envs.mjx_import import mjx
+    models, in_axes = turn_batch
+    keys = jax.random.split(jax.random.PRNGKey(3), N_ENVS)
+    actions = jnp.asarray(np.random.default_rng(3).uniform(-1, 1, (20, N_ENVS, 7)), jnp.float32)
+    step = jax.jit(jax.vmap(turn_env.step_with, in_axes=(in_axes, 0, 0)))
+
+    def trajectory():  # traces reset_with now, with whatever mjx stages are in place
+        start = jax.jit(jax.vmap(turn_env.reset_with, in_axes=(in_axes, 0)))(models, keys)
+        state = start
+        for action in actions:
+            state = step(models, state, action)
+        return start, state
+
+    start, positions_only = trajectory()
+    kinematics, com_pos = mjx.kinematics, mjx.com_pos
+    try:  # the same reset with the full forward pass in place of the two position stages
+        mjx.kinematics, mjx.com_pos = mjx.forward, (lambda m, d: d)
+        _, full_forward = trajectory()
+    finally:
+        mjx.kinematics, mjx.com_pos = kinematics, com_pos
+    for name in ("qpos", "qvel", "ctrl", "act"):
+        np.testing.assert_array_equal(getattr(positions_only.pipeline_state, name),
+                                      getattr(full_forward.pipeline_state, name))
+    np.testing.assert_array_equal(positions_only.obs, full_forward.obs)
+    # Not a trivial pass: the random actions moved every arm.
+    moved = np.abs(np.asarray(positions_only.pipeline_state.qpos) - np.asarray(start.pipeline_state.qpos))
+    assert (moved.max(axis=1) > 1e-3).all()
