@@ -18,7 +18,8 @@ import jax.numpy as jnp
 from envs.config_util import ConfigError
 from netaif_jax.config import RunConfig
 
-FORMAT = "netaif-checkpoint/1"
+# 2: the carry's failure bookkeeping (metrics.Outcome) holds its progress window start.
+FORMAT = "netaif-checkpoint/2"
 
 
 def _ocp():

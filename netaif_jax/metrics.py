@@ -106,11 +106,14 @@ class Outcome(NamedTuple):
     grasp_lost_m from the handle while the env was meant to hold it (-1: never).
     max_error_deg: [B] largest |angle error| seen. window_error_deg: [B] |angle error| at the
     start of the progress window (the last PROGRESS_WINDOW_FRACTION of the budget; +inf before).
+    window_start: [B] int32, that window's first iteration (progress_window_start of the budget).
+    It is data, not a constant, so one compiled chunk program serves every budget.
     """
 
     grasp_lost_at: "np.ndarray"
     max_error_deg: "np.ndarray"
     window_error_deg: "np.ndarray"
+    window_start: "np.ndarray"
 
 
 def progress_window_start(iterations: int) -> int:
@@ -118,21 +121,24 @@ def progress_window_start(iterations: int) -> int:
     return iterations - max(1, int(round(PROGRESS_WINDOW_FRACTION * iterations)))
 
 
-def init_outcome(n_envs: int) -> Outcome:
+def init_outcome(n_envs: int, window_start) -> Outcome:
+    """Outcome of [n_envs] fresh envs; window_start: progress_window_start(budget) (int or [])."""
     import jax.numpy as jnp
     return Outcome(grasp_lost_at=jnp.full(n_envs, -1, jnp.int32), max_error_deg=jnp.zeros(n_envs),
-                   window_error_deg=jnp.full(n_envs, jnp.inf))
+                   window_error_deg=jnp.full(n_envs, jnp.inf),
+                   window_start=jnp.broadcast_to(jnp.asarray(window_start, jnp.int32), (n_envs,)))
 
 
 def update_outcome(outcome: Outcome, error_deg, grip_distance_m, holds_grasp, iteration,
-                   window_start: int, grasp_lost_m: float) -> Outcome:
+                   grasp_lost_m: float) -> Outcome:
     """One iteration's update (jax; any batch shape). iteration: the count after this step."""
     import jax.numpy as jnp
     lost_now = holds_grasp & (grip_distance_m > grasp_lost_m) & (outcome.grasp_lost_at < 0)
     return Outcome(
         grasp_lost_at=jnp.where(lost_now, iteration, outcome.grasp_lost_at).astype(jnp.int32),
         max_error_deg=jnp.maximum(outcome.max_error_deg, error_deg),
-        window_error_deg=jnp.where(iteration == window_start, error_deg, outcome.window_error_deg))
+        window_error_deg=jnp.where(iteration == outcome.window_start, error_deg, outcome.window_error_deg),
+        window_start=outcome.window_start)
 
 
 def spun_threshold_deg(target_deg):

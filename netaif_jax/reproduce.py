@@ -235,7 +235,7 @@ def grid_experiment_class():
                 params, jax.random.split(net_key, n), self.choices)
             carry = rollout.Carry(env_state=env_state, net_state=net_state,
                                   law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
-                                  outcome=metrics.init_outcome(n), model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
+                                  outcome=metrics.init_outcome(n, template.window_start), model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
                                   law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
             return params, carry
 

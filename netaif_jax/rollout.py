@@ -47,12 +47,15 @@ class Template:
     """One configuration's numbers, unbatched: what a sweep stacks to vmap over configs.
 
     network: NetworkParams (masks, threshold, gains; the uniselector table in it is a
-    placeholder, init draws one per env from the run key); law: the control-law gains.
+    placeholder, init draws one per env from the run key); law: the control-law gains;
+    window_start: [] int32, the budget's progress window (metrics.progress_window_start), data
+    so that one compiled init and chunk program serve every iteration budget.
     Configurations with the same static key (Experiment.static_key) differ only here.
     """
 
     network: network.NetworkParams
     law: control_laws.LawGains
+    window_start: jax.Array
 
 
 class ChunkOutputs(NamedTuple):
@@ -123,7 +126,8 @@ class Experiment:
     @staticmethod
     def _make_template(run: RunConfig, topo) -> Template:
         return Template(network=network.make_params(run.network, topo, jax.random.PRNGKey(0)),
-                        law=control_laws.LawGains.of(run.control_law))
+                        law=control_laws.LawGains.of(run.control_law),
+                        window_start=jnp.asarray(metrics.progress_window_start(run.iterations), jnp.int32))
 
     # ----- pure pieces --------------------------------------------------------------------
     def models(self, model_keys, shape_ids):
@@ -156,7 +160,7 @@ class Experiment:
             params, jax.random.split(net_key, n), self.choices)
         carry = Carry(env_state=env_state, net_state=net_state,
                       law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
-                      outcome=metrics.init_outcome(n), model_keys=model_keys, shape_ids=shape_ids,
+                      outcome=metrics.init_outcome(n, template.window_start), model_keys=model_keys, shape_ids=shape_ids,
                       law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
         return params, carry
 
@@ -193,8 +197,7 @@ class Experiment:
         # The grasp counts once the law is in its last sub-goal (turn: from the start).
         holds_grasp = law_state == len(control_laws.PHASES) - 1
         outcome = metrics.update_outcome(carry.outcome, error_deg, grip_distance_m, holds_grasp,
-                                         net_state.iteration, metrics.progress_window_start(self.run.iterations),
-                                         self.run.grasp_lost_m)
+                                         net_state.iteration, self.run.grasp_lost_m)
         carry = carry.replace(env_state=env_state, net_state=net_state, law_state=law_state,
                               last_outside=last_outside, outcome=outcome)
         return carry, ChunkOutputs(error_deg, net_state.resets_last)

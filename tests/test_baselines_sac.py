@@ -1,6 +1,6 @@
-"""The SAC family on the real valve env: sac, sac-noise, sac-her and sac-her-noise each
-train a few thousand env steps on 4 envs with brax's real trainer, then go through the
-shared evaluation harness; plus the training FLOP estimate and policy reload.
+"""The SAC family on the real valve env: sac (CI) and sac-noise, sac-her and sac-her-noise
+(`slow`) each train a few thousand env steps on 4 envs with brax's real trainer, then go
+through the shared evaluation harness; plus the training FLOP estimate.
 
 Kept in its own file so pytest-xdist runs it beside the other baseline tests. The four
 variants share most compiled programs through the persistent cache (same env, same
@@ -27,11 +27,12 @@ def env():
     return envs.make("valve", CONFIG)
 
 
-# CI trains sac and sac-her (sac-her shares sac's prefill and evaluation programs, so it
-# costs one more compile); the OU-noise variants build their own env wrapper, hence their
-# own programs, and are the `slow` extended set (the OU process itself is unit-tested in
-# test_her_noise.py).
-@pytest.mark.parametrize("method", ["sac", pytest.param("sac-noise", marks=pytest.mark.slow), "sac-her",
+# CI trains sac through brax's real trainer. The variants are the `slow` extended set: they
+# run the same trainer with one wrapper more each, and what the wrapper adds is unit-tested
+# in test_her_noise.py (HER's relabelling and its sparse reward, the OU process). sac-her
+# alone cost ~150 s of a cold 2-core CI run for one more compile of the training step.
+@pytest.mark.parametrize("method", ["sac", pytest.param("sac-noise", marks=pytest.mark.slow),
+                                    pytest.param("sac-her", marks=pytest.mark.slow),
                                     pytest.param("sac-her-noise", marks=pytest.mark.slow)])
 def test_sac_family_trains_and_evaluates_through_the_shared_harness(env, method):
     seen = []

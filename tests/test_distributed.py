@@ -1,6 +1,6 @@
 """A NetAIF batch split over devices equals one device, bit for bit (CPU, exact mode): over 4
-forced host devices in one process, and over 2 processes x 2 forced devices joined by
-jax.distributed on loopback. Every run is the real `netaif run` command in its own process
+forced host devices in one process, and (`slow`) over 2 processes x 2 forced devices joined
+by jax.distributed on loopback. Every run is the real `netaif run` command in its own process
 (the device count is fixed when jax starts); timeouts turn a hang into a failure."""
 
 from __future__ import annotations
@@ -91,6 +91,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+# The same DeviceBlocks programs as the 4-device run above, plus jax.distributed's start-up:
+# a variant of the sharded run CI already checks, ~100 s of a cold 2-core run, so `slow`.
+@pytest.mark.slow
 def test_two_processes_over_loopback_equal_one_process(single_and_four, tmp_path):
     """jax.distributed on 127.0.0.1: 2 processes x 2 forced CPU devices = a 4-device global mesh."""
     out = tmp_path / "distributed"

@@ -55,10 +55,10 @@ def _outcome_of_trajectory(trajectory, failed, grasp_lost_m=0.02):
     distance = np.linalg.norm(grip - handle, axis=-1)                   # [T, B]
     angle = obs[..., observation_slice("observed_angle_error_rad")][..., 0]
     n = distance.shape[1]
-    outcome = metrics.init_outcome(n)
+    outcome = metrics.init_outcome(n, distance.shape[0] - 10)
     for t in range(distance.shape[0]):
         outcome = metrics.update_outcome(outcome, jnp.abs(jnp.degrees(angle[t])), distance[t],
-                                         jnp.ones(n, bool), t + 1, distance.shape[0] - 10, grasp_lost_m)
+                                         jnp.ones(n, bool), t + 1, grasp_lost_m)
     final = np.abs(np.degrees(angle[-1]))
     return outcome, metrics.classify_failures(final, final <= 0.5, failed, outcome.grasp_lost_at,
                                               outcome.max_error_deg, outcome.window_error_deg), distance

@@ -73,3 +73,26 @@ def test_ou_noise_is_mean_reverting_and_its_scale_anneals():
     assert float(jnp.std(xs[2000:])) == pytest.approx(expected_sd, rel=0.1)
     assert float(jnp.abs(jnp.mean(xs[2000:]))) < 0.05
     np.testing.assert_array_equal(noise.perturb(jnp.array([0.9, -0.9]), jnp.array([0.5, -0.5])), [1.0, -1.0])
+
+
+def test_sac_her_replay_seam_relabels_what_brax_sac_samples():
+    """Inside rl._her_replay, the queue class brax's sac.train builds relabels every sampled
+    batch (the seam sac-her trains through; the whole sac-her run is in the `slow` set), and
+    the original class is back afterwards."""
+    from brax.training.agents.sac import train as sac_train
+    from baselines import rl
+    batch, effort, config = _batch()
+    original = sac_train.replay_buffers.UniformSamplingQueue
+    with rl._her_replay(config, 1.0):
+        queue_class = sac_train.replay_buffers.UniformSamplingQueue
+        assert queue_class is not original
+        one = jax.tree_util.tree_map(lambda x: x[0], batch)
+        buffer = queue_class(max_replay_size=8, dummy_data_sample=one, sample_batch_size=2)
+        state = buffer.insert(buffer.init(jax.random.PRNGKey(0)), batch)
+        state, sampled = buffer.sample(state)
+    assert sac_train.replay_buffers.UniformSamplingQueue is original
+    # Whatever rows were drawn, each now has its achieved angle as goal and succeeds.
+    np.testing.assert_allclose(sampled.observation[:, her.GOAL][:, 0],
+                               sampled.next_observation[:, her.ACHIEVED][:, 0], rtol=1e-6)
+    np.testing.assert_allclose(sampled.next_observation[:, her.ERROR][:, 0], 0.0, atol=1e-7)
+    assert np.all(np.isin(np.round(np.asarray(sampled.reward), 6), np.round(np.asarray(effort), 6)))

@@ -72,7 +72,8 @@ def test_bad_run_options_fail_before_compiling(capsys):
 def test_netaif_defaults_turn_every_shape_inside_tolerance():
     """End to end on the real scene with the library defaults: one grasped valve of each
     shape (square, triangle, circle), 2,000 iterations, all inside 0.5 deg, none failing."""
-    run = RunConfig(envs=3, iterations=2000, chunk=500, seed=0).replace(**{"env.shape": "mixed"})
+    # chunk 20: the chunk program of ARGS above (the budget is data), one compile for both.
+    run = RunConfig(envs=3, iterations=2000, chunk=20, seed=0).replace(**{"env.shape": "mixed"})
     assert run.env.task == "turn"
     result = rollout.run_chunks(rollout.Experiment(run), jax.random.PRNGKey(run.seed))
     assert sorted(result["shape_id"]) == [0, 1, 2]

@@ -17,8 +17,8 @@ parser.add_argument("--tiny", action="store_true")
 parser.add_argument("--out", default="runs/example_export")
 args = parser.parse_args()
 
-iterations = 40 if args.tiny else 1000
-chunk = 20 if args.tiny else 500
+iterations = 50 if args.tiny else 1000
+chunk = 50 if args.tiny else 500      # tiny: the tests' programs (2 square envs, chunks of 50)
 run = netaif_jax.run(envs=2, iterations=iterations, chunk=chunk, out=args.out, checkpoint_every=iterations,
                      progress=False)
 written = netaif_jax.export_controller(args.out, os.path.join(args.out, "controller.netaif"))
