@@ -47,10 +47,12 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     from baselines import models
     from netaif_jax import cli
     out = tmp_path / "ppo"
+    # num_evals=1: brax evaluates once, after training. With 2 it also evaluates before training
+    # and compiles its eval unroll a second time (measured: +28-50 s of a cold 2-core run).
     code = cli.main(["baseline", "ppo", "--shape", "mixed", "--case", "A", "--deviation", "0.75",
                      "--timesteps", "2000", "--envs", "4", "--episode-length", "50",
                      "--set", "unroll_length=5", "--set", "batch_size=4", "--set", "num_minibatches=2",
-                     "--set", "num_updates_per_batch=1", "--set", "num_evals=2", "--set", "num_eval_envs=4",
+                     "--set", "num_updates_per_batch=1", "--set", "num_evals=1", "--set", "num_eval_envs=4",
                      "--eval-envs", "3", "--eval-iterations", "20", "--eval-cases", "B", "C",
                      "--out", str(out)])
     assert code == 0

@@ -19,7 +19,8 @@ from envs.valve.config import ValveConfig
 
 CONFIG = ValveConfig(shape="mixed", case="A", deviation=0.75)
 TINY_SAC = dict(num_timesteps=2048, num_envs=4, episode_length=50, batch_size=32, grad_updates_per_step=1,
-                min_replay_size=256, max_replay_size=4096, num_evals=2, num_eval_envs=4)
+                min_replay_size=256, max_replay_size=4096, num_evals=1, num_eval_envs=4)
+# num_evals=1: one evaluation after training; 2 adds one before it and a second eval compile.
 
 
 @pytest.fixture(scope="module")
