@@ -1,6 +1,6 @@
-"""A NetAIF batch split over devices equals one device, bit for bit (CPU, exact mode): over 4
-forced host devices in one process, and (`slow`) over 2 processes x 2 forced devices joined
-by jax.distributed on loopback. Every run is the real `netaif run` command in its own process
+"""A NetAIF batch split over devices equals one device, bit for bit (CPU, exact mode): over 2
+forced host devices in one process, and (`slow`) over 2 processes of 1 device each joined by
+jax.distributed on loopback. Every run is the real `netaif run` command in its own process
 (the device count is fixed when jax starts); timeouts turn a hang into a failure."""
 
 from __future__ import annotations
@@ -16,7 +16,10 @@ import pandas as pd
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# 8 envs (all three handle shapes), 20 iterations in chunks of 10: 2 envs per device block.
+# 8 envs (all three handle shapes), 20 iterations in chunks of 10: 4 envs per device block.
+# Two devices, not four: on the CPU each device compiles its own copy of the block program
+# (the cache key names the device), and 4 cost ~100 s more of a cold 2-core run; 2 blocks
+# already catch a block joined out of order or a device computing another's envs.
 RUN = ["run", "--shape", "all", "--envs", "8", "--iterations", "20", "--chunk", "10", "--seed", "5",
        "--exact", "--quiet", "--json"]
 COLUMNS = ["env", "shape", "final_error_deg", "converged", "iterations_to_convergence", "resets_total", "failed"]
@@ -62,26 +65,26 @@ def _per_env(out_dir) -> pd.DataFrame:
 
 
 @pytest.fixture(scope="module")
-def single_and_four(tmp_path_factory):
-    """The same batch on one device (a 1-device process) and split over 4 forced devices."""
+def single_and_split(tmp_path_factory):
+    """The same batch on one device (a 1-device process) and split over 2 forced devices."""
     tmp = tmp_path_factory.mktemp("devices")
-    one, four = tmp / "one", tmp / "four"
+    one, split = tmp / "one", tmp / "split"
     procs = [_netaif(RUN + ["--out", str(one)], _env()),
-             _netaif(RUN + ["--devices", "4", "--out", str(four)], _env(devices=4))]
-    (rc1, out1, err1), (rc4, out4, err4) = _finish(procs)
+             _netaif(RUN + ["--devices", "2", "--out", str(split)], _env(devices=2))]
+    (rc1, out1, err1), (rc2, out2, err2) = _finish(procs)
     assert rc1 == 0, err1[-3000:]
-    assert rc4 == 0, err4[-3000:]
-    return {"one": one, "four": four, "summary_one": _json(out1), "summary_four": _json(out4)}
+    assert rc2 == 0, err2[-3000:]
+    return {"one": one, "split": split, "summary_one": _json(out1), "summary_split": _json(out2)}
 
 
-def test_batch_on_4_forced_cpu_devices_equals_one_device_bit_for_bit(single_and_four):
-    one, four = single_and_four["summary_one"], single_and_four["summary_four"]
-    assert one["devices"] == 1 and four["devices"] == 4
-    assert one["exact_cpu_mode"] and four["exact_cpu_mode"]
-    pd.testing.assert_frame_equal(_per_env(single_and_four["four"]), _per_env(single_and_four["one"]),
+def test_batch_on_2_forced_cpu_devices_equals_one_device_bit_for_bit(single_and_split):
+    one, split = single_and_split["summary_one"], single_and_split["summary_split"]
+    assert one["devices"] == 1 and split["devices"] == 2
+    assert one["exact_cpu_mode"] and split["exact_cpu_mode"]
+    pd.testing.assert_frame_equal(_per_env(single_and_split["split"]), _per_env(single_and_split["one"]),
                                   check_exact=True)
     # Not a trivial pass: 20 iterations moved every valve and redrew weights.
-    errors = _per_env(single_and_four["one"])
+    errors = _per_env(single_and_split["one"])
     assert errors["resets_total"].sum() > 0 and errors["final_error_deg"].nunique() == len(errors)
 
 
@@ -91,21 +94,21 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-# The same DeviceBlocks programs as the 4-device run above, plus jax.distributed's start-up:
+# The same DeviceBlocks programs as the 2-device run above, plus jax.distributed's start-up:
 # a variant of the sharded run CI already checks, ~100 s of a cold 2-core run, so `slow`.
 @pytest.mark.slow
-def test_two_processes_over_loopback_equal_one_process(single_and_four, tmp_path):
-    """jax.distributed on 127.0.0.1: 2 processes x 2 forced CPU devices = a 4-device global mesh."""
+def test_two_processes_over_loopback_equal_one_process(single_and_split, tmp_path):
+    """jax.distributed on 127.0.0.1: 2 processes x 1 CPU device = a 2-device global mesh."""
     out = tmp_path / "distributed"
     coordinator = f"127.0.0.1:{_free_port()}"
     procs = [_netaif(RUN + ["--distributed", "--out", str(out)],
-                     _env(devices=2, JAX_COORDINATOR_ADDRESS=coordinator, JAX_NUM_PROCESSES="2",
+                     _env(devices=1, JAX_COORDINATOR_ADDRESS=coordinator, JAX_NUM_PROCESSES="2",
                           JAX_PROCESS_ID=str(i), NETAIF_JAX_DISTRIBUTED_TIMEOUT_S="120"))
              for i in range(2)]
     results = _finish(procs)
     for i, (rc, _, err) in enumerate(results):
         assert rc == 0, f"process {i}: {err[-3000:]}"
     summary = _json(results[0][1])
-    assert summary["processes"] == 2 and summary["devices"] == 4 and summary["exact_cpu_mode"]
+    assert summary["processes"] == 2 and summary["devices"] == 2 and summary["exact_cpu_mode"]
     assert "{" not in results[1][1]  # process 1 computes its blocks, process 0 reports
-    pd.testing.assert_frame_equal(_per_env(out), _per_env(single_and_four["one"]), check_exact=True)
+    pd.testing.assert_frame_equal(_per_env(out), _per_env(single_and_split["one"]), check_exact=True)
