@@ -102,4 +102,10 @@ def replace(config: T, **changes: Any) -> T:
         flat[head] = replace(getattr(config, head), **sub)
     # JSON and YAML give lists where the config holds tuples.
     flat = {k: tuple(v) if isinstance(v, list) else v for k, v in flat.items()}
+    # A config whose fields a preset resolves (SceneConfig.physics_preset) re-resolves them when
+    # it moves to another named preset, unless this call sets them too: the old preset's numbers
+    # don't carry over. Moving to "custom" keeps them, as the starting point to edit.
+    if flat.get("physics_preset", "custom") != "custom" and hasattr(config, "_preset_fields"):
+        for name in config._preset_fields:
+            flat.setdefault(name, None)
     return dataclasses.replace(config, **flat)

@@ -7,7 +7,7 @@ compile, with a message naming the field, the value and what is allowed.
 from __future__ import annotations
 
 import dataclasses
-from typing import Tuple
+from typing import Optional, Tuple
 
 from envs.config_util import (check_choice, check_positive_int, check_range, fail, from_dict,
                               from_json, replace, to_dict, to_json)
@@ -22,6 +22,21 @@ REWARDS: Tuple[str, ...] = ("dense", "sparse")
 FILTERS: Tuple[str, ...] = ("none", "kalman", "kalman+lowpass")  # paper Table 6 cases A, B, C
 
 
+# Named solver and time-step settings of the MJX scene. Never edit one: a preset is what
+# makes an earlier number reproducible. Add a new one instead (BENCHMARKS.md, "Physics presets").
+PHYSICS_PRESETS = {
+    # Until 2026-12-15 the only setting: 10 Newton / 10 line-search iterations, elliptic
+    # cones with impratio 10, two 5 ms substeps per 10 ms control step.
+    "legacy-10-iterations": {"sim_dt_s": 0.005, "solver_iterations": 10, "ls_iterations": 10,
+                             "solver_tolerance": 1e-8, "cone": "elliptic", "impratio": 10.0},
+    "fast": {"sim_dt_s": 0.005, "solver_iterations": 4, "ls_iterations": 4,
+             "solver_tolerance": 1e-8, "cone": "elliptic", "impratio": 10.0},
+}
+DEFAULT_PHYSICS_PRESET = "fast"
+PRESET_FIELDS: Tuple[str, ...] = ("sim_dt_s", "solver_iterations", "ls_iterations", "solver_tolerance", "cone",
+                                  "impratio")
+
+
 @dataclasses.dataclass(frozen=True)
 class SceneConfig:
     """Geometry of the generated MJCF (metres, radians, kilograms)."""
@@ -34,12 +49,20 @@ class SceneConfig:
     finger_open_m: float = 0.04          # travel of each finger from closed (0) to fully open
     gripper_kp: float = 1000.0           # N/m; squeeze force = kp * handle half-width, clipped by grip_force_n
     grip_force_n: float = 20.0
-    sim_dt_s: float = 0.005
     ctrl_dt_s: float = 0.01
-    solver_iterations: int = 10         # fewer lets elliptic contacts drift (a spinning held circle at 4)
-    ls_iterations: int = 10
-    cone: str = "elliptic"               # elliptic + impratio keeps grasps from creeping (no noslip in MJX)
-    impratio: float = 10.0
+    # The solver and time step come from a named preset (PHYSICS_PRESETS); None takes the
+    # preset's value, and a built config holds the resolved numbers, so config.json records
+    # them. To choose them yourself, set physics_preset="custom".
+    physics_preset: str = DEFAULT_PHYSICS_PRESET
+    sim_dt_s: Optional[float] = None
+    solver_iterations: Optional[int] = None
+    ls_iterations: Optional[int] = None
+    solver_tolerance: Optional[float] = None
+    cone: Optional[str] = None
+    impratio: Optional[float] = None
+
+    # replace(physics_preset=...) re-resolves these unless the same call sets them.
+    _preset_fields = PRESET_FIELDS
 
     def __post_init__(self):
         check_range("scene.handle_half_width_m", self.handle_half_width_m, 0.005, 0.035)
@@ -50,6 +73,7 @@ class SceneConfig:
         check_range("scene.finger_open_m", self.finger_open_m, self.handle_half_width_m + 0.005, 0.08)
         check_range("scene.gripper_kp", self.gripper_kp, 0.0, low_inclusive=False)
         check_range("scene.grip_force_n", self.grip_force_n, 0.0, low_inclusive=False)
+        self._resolve_preset()
         check_range("scene.sim_dt_s", self.sim_dt_s, 1e-4, 0.02)
         check_range("scene.ctrl_dt_s", self.ctrl_dt_s, self.sim_dt_s, 0.2)
         ratio = self.ctrl_dt_s / self.sim_dt_s
@@ -59,6 +83,18 @@ class SceneConfig:
         check_positive_int("scene.ls_iterations", self.ls_iterations)
         check_choice("scene.cone", self.cone, CONES)
         check_range("scene.impratio", self.impratio, 1.0, 100.0)
+        check_range("scene.solver_tolerance", self.solver_tolerance, 0.0, 1e-2)
+
+    def _resolve_preset(self) -> None:
+        check_choice("scene.physics_preset", self.physics_preset, tuple(PHYSICS_PRESETS) + ("custom",))
+        base = PHYSICS_PRESETS[DEFAULT_PHYSICS_PRESET if self.physics_preset == "custom" else self.physics_preset]
+        for name in PRESET_FIELDS:
+            value = getattr(self, name)
+            if value is None:
+                object.__setattr__(self, name, base[name])   # frozen: resolving is part of construction
+            elif self.physics_preset != "custom" and value != base[name]:
+                fail(f"scene.{name}", value, f"is set by scene.physics_preset={self.physics_preset!r} to "
+                     f"{base[name]!r}; leave it out, or set scene.physics_preset='custom' to choose it")
 
     @property
     def n_substeps(self) -> int:

@@ -124,7 +124,8 @@ def build_mjcf(config: ValveConfig) -> str:
     return f"""<mujoco model="netaif_valve">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{s.sim_dt_s}" integrator="implicitfast" cone="{s.cone}" impratio="{s.impratio}"
-          iterations="{s.solver_iterations}" ls_iterations="{s.ls_iterations}" jacobian="dense">
+          iterations="{s.solver_iterations}" ls_iterations="{s.ls_iterations}" tolerance="{s.solver_tolerance}"
+          jacobian="dense">
     <flag eulerdamp="disable"/>
   </option>
   <asset>
