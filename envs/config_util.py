@@ -68,6 +68,11 @@ def from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
         fail(f"{path + '.' if path else ''}{unknown[0]}", data[unknown[0]],
              f"unknown field of {cls.__name__}; known fields are " + ", ".join(sorted(fields)))
     kwargs = {}
+    # A config written before its class had a preset field names the preset's numbers itself:
+    # it was made under the one setting there was (e.g. SceneConfig's "legacy-10-iterations").
+    legacy = getattr(cls, "_preset_before_presets", None)
+    if legacy and "physics_preset" not in data and set(getattr(cls, "_preset_fields", ())) & set(data):
+        kwargs["physics_preset"] = legacy
     for name, value in data.items():
         hint = hints[name]
         sub_path = f"{path + '.' if path else ''}{name}"

@@ -34,6 +34,7 @@ sys.path.insert(0, ROOT)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from bench_netaif import PROGRAMS  # noqa: E402  (the loop row's programs)
+from envs.valve.config import DEFAULT_PHYSICS_PRESET, PHYSICS_PRESETS  # noqa: E402
 
 BEGIN, END = "<!-- bench.py:begin -->", "<!-- bench.py:end -->"
 PARTS = ("loop", "ppo", "sweep", "deploy")
@@ -45,30 +46,37 @@ def _size_worker(args) -> int:
     runtime.configure()
     import jax
     from bench_netaif import bench_size
-    row = bench_size(args.size, args.iterations, args.repeats, "mixed", "A", 0.75, tuple(args.which))
-    stats = jax.devices()[0].memory_stats() or {}
-    if "peak_bytes_in_use" in stats:
-        row["peak_bytes"] = stats["peak_bytes_in_use"]
-        row["peak_bytes_per_env"] = stats["peak_bytes_in_use"] / args.size
-    print("BENCH_ROW " + json.dumps(row), flush=True)
+    # Every preset of a size runs in this one process, so their ratio is measured side by side.
+    for preset in args.presets:
+        row = bench_size(args.size, args.iterations, args.repeats, "mixed", "A", 0.75, tuple(args.which),
+                         physics_preset=preset)
+        stats = jax.devices()[0].memory_stats() or {}
+        if "peak_bytes_in_use" in stats:   # the process's peak so far: an upper bound for later presets
+            row["peak_bytes"] = stats["peak_bytes_in_use"]
+            row["peak_bytes_per_env"] = stats["peak_bytes_in_use"] / args.size
+        print("BENCH_ROW " + json.dumps(row), flush=True)
     return 0
 
 
-def run_size(n_envs: int, iterations: int, repeats: int, which, timeout_s: float) -> dict:
+def run_size(n_envs: int, iterations: int, repeats: int, which, presets, timeout_s: float) -> list:
+    """The rows of one batch size, one per physics preset (a single skipped row if it failed)."""
     cmd = [sys.executable, os.path.abspath(__file__), "--_size", str(n_envs), "--iterations", str(iterations),
-           "--repeats", str(repeats), "--which", *which]
+           "--repeats", str(repeats), "--which", *which, "--presets", *presets]
     start = time.perf_counter()
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=max(timeout_s, 1), cwd=ROOT)
-    except subprocess.TimeoutExpired:
-        return {"envs": n_envs, "skipped": f"killed at the time budget ({timeout_s:.0f} s)"}
-    rows = [line[len("BENCH_ROW "):] for line in done.stdout.splitlines() if line.startswith("BENCH_ROW ")]
-    if done.returncode != 0 or not rows:
-        tail = done.stderr.strip().splitlines()[-3:]
-        return {"envs": n_envs, "skipped": "failed: " + " | ".join(tail)}
-    row = json.loads(rows[0])
-    row["process_s"] = time.perf_counter() - start
-    return row
+    except subprocess.TimeoutExpired as cut:
+        done = None
+        stdout = cut.stdout.decode() if isinstance(cut.stdout, bytes) else (cut.stdout or "")
+    else:
+        stdout = done.stdout
+    rows = [json.loads(line[len("BENCH_ROW "):]) for line in stdout.splitlines() if line.startswith("BENCH_ROW ")]
+    for row in rows:   # presets that finished before a cut are kept
+        row["process_s"] = time.perf_counter() - start
+    finished = {row["physics_preset"] for row in rows}
+    why = (f"killed at the time budget ({timeout_s:.0f} s)" if done is None
+           else "failed: " + " | ".join(done.stderr.strip().splitlines()[-3:]))
+    return rows + [{"envs": n_envs, "physics_preset": p, "skipped": why} for p in presets if p not in finished]
 
 
 def bench_ppo(n_envs: int, quick: bool) -> dict:
@@ -147,21 +155,32 @@ def render(report: dict) -> str:
              f"{env['device']} ({env['platform']}, {env['device_count']} device(s)), {env['date']}, commit "
              f"{env['commit']}, jax {v.get('jax')}, mujoco {v.get('mujoco')}, mujoco-mjx {v.get('mujoco-mjx', '?')}, "
              f"brax {v.get('brax', '?')}. Command: `{report['command']}`. Scene: mixed shapes, case A at 0.75, "
-             "default network. Physics steps/s (2 per env step), the best of the timed runs after a warm-up "
-             "(runs x iterations per row); all programs of a row in one process.", "",
-             "| envs | runs x iterations | bare `mjx.step` (idle arm) | bare, NetAIF's commands replayed | env | law + env | NetAIF loop "
+             "default network. Physics steps/s (the preset's substeps per control step), the best of the timed "
+             "runs after a warm-up (runs x iterations per row); every program and preset of one batch size in one "
+             "process. The NetAIF control-steps column is the loop's env-iterations per second; its ratio is "
+             "against the first preset of the same size, in the same process.", "",
+             "| envs | physics preset | runs x iterations | NetAIF loop, control steps/s | vs first preset "
+             "| bare `mjx.step` (idle arm) | bare, NetAIF's commands replayed | env | law + env | NetAIF loop "
              "| env / bare | NetAIF / bare | NetAIF / replayed | NetAIF / env "
              "| compile bare / env / law / NetAIF / replay (s) | peak memory per env |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
+             "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
+    first = {}
     for row in report["loop"]:
+        preset = row.get("physics_preset", "legacy-10-iterations")  # rows from before presets: the one setting
         if "skipped" in row:
-            lines.append(f"| {row['envs']:,} | | skipped: {row['skipped']} | | | | | | | | | | |")
+            lines.append(f"| {row['envs']:,} | {preset} | | skipped: {row['skipped']} | | | | | | | | | | | | |")
             continue
         c = row["compile_s"]
         mem = row.get("peak_bytes_per_env")
         settings = row.get("settings", report["settings"])
+        control = row.get("netaif_control_steps_per_s")
+        if control is None and "netaif_physics_steps_per_s" in row:
+            control = row["netaif_physics_steps_per_s"] / row.get("n_substeps", 2)
+        base = first.setdefault(row["envs"], control)
         lines.append(
-            f"| {row['envs']:,} | {settings['repeats']} x {row['iterations']} | {_fmt(row.get('bare_physics_steps_per_s'))} "
+            f"| {row['envs']:,} | {preset} | {settings['repeats']} x {row['iterations']} | {_fmt(control)} "
+            f"| {_fmt(control / base if control and base else None, 2)}x "
+            f"| {_fmt(row.get('bare_physics_steps_per_s'))} "
             f"| {_fmt(row.get('replay_physics_steps_per_s'))} | {_fmt(row.get('env_physics_steps_per_s'))} "
             f"| {_fmt(row.get('law_physics_steps_per_s'))} | {_fmt(row.get('netaif_physics_steps_per_s'))} "
             f"| {_fmt(row.get('env_over_bare'), 3)} | {_fmt(row.get('netaif_over_bare'), 3)} "
@@ -219,28 +238,34 @@ PLOT_LABELS = {"bare": "bare mjx.step, idle arm", "replay": "bare mjx.step, NetA
 
 
 def plot(report: dict, out_dir: str, stem: str) -> list:
+    """Control steps/s (and us per control step) against envs, a line per program and preset."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     rows = [r for r in report["loop"] if "skipped" not in r]
     if not rows:
         return []
+    presets = sorted({r.get("physics_preset", "legacy-10-iterations") for r in rows})
+    styles = dict(zip(presets, ("-", "--", ":", "-.")))
     names = []
-    envs_axis = [r["envs"] for r in rows]
-    for kind, ylabel in (("throughput", "physics steps / s"), ("cost", "us per env step")):
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for program, label in PLOT_LABELS.items():
-            key = f"{program}_physics_steps_per_s"
-            if all(key in r for r in rows):
-                sps = [r[key] for r in rows]
-                y = sps if kind == "throughput" else [2e6 / s for s in sps]  # 2 physics steps per env step
-                ax.plot(envs_axis, y, marker="o", label=label, linestyle="--" if program.endswith("_fixed") else "-")
+    for kind, ylabel in (("throughput", "control steps / s"), ("cost", "us per control step")):
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
+        for preset in presets:
+            mine = [r for r in rows if r.get("physics_preset", "legacy-10-iterations") == preset]
+            for program, label in PLOT_LABELS.items():
+                key = f"{program}_physics_steps_per_s"
+                if not mine or not all(key in r for r in mine):
+                    continue
+                sps = [r[key] / r.get("n_substeps", 2) for r in mine]
+                y = sps if kind == "throughput" else [1e6 / v for v in sps]
+                ax.plot([r["envs"] for r in mine], y, marker="o", linestyle=styles.get(preset, "-"),
+                        label=f"{label} ({preset})")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_xlabel("envs")
         ax.set_ylabel(ylabel)
         ax.set_title(f"{report['environment']['device']}: {kind}")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=6)
         name = os.path.join(out_dir, f"{stem}_{kind}.png")
         fig.savefig(name, dpi=120, bbox_inches="tight")
         plt.close(fig)
@@ -255,6 +280,10 @@ def main(argv=None) -> int:
     parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"],
                         choices=PROGRAMS,
                         help="programs of each loop row (scripts/bench_netaif.py's docstring says what each is)")
+    parser.add_argument("--presets", nargs="+", default=["legacy-10-iterations", DEFAULT_PHYSICS_PRESET],
+                        choices=list(PHYSICS_PRESETS),
+                        help="physics presets to time at each size, in one process (the first is the baseline "
+                             "of the ratio column)")
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--time-budget-s", type=float, default=540.0,
@@ -304,11 +333,15 @@ def main(argv=None) -> int:
                 report["loop"].append({"envs": n, "skipped": f"time budget (estimated {estimate or 0:.0f} s, "
                                                              f"{max(budget, 0):.0f} s left)"})
                 continue
-            row = run_size(n, args.iterations, args.repeats, args.which, budget)
-            report["loop"].append(row)
-            last = row
-            print(json.dumps({k: row.get(k) for k in ("envs", "bare_physics_steps_per_s", "netaif_physics_steps_per_s",
-                                                      "netaif_over_bare", "process_s", "skipped")}), flush=True)
+            rows = run_size(n, args.iterations, args.repeats, args.which, args.presets, budget)
+            report["loop"] += rows
+            timed = [r for r in rows if "skipped" not in r]
+            last = {"envs": n, "process_s": timed[0]["process_s"],
+                    "setup_wall_s": sum(r.get("setup_wall_s", 0.0) for r in timed)} if timed else None
+            for row in rows:
+                print(json.dumps({k: row.get(k) for k in ("envs", "physics_preset", "bare_physics_steps_per_s",
+                                                          "netaif_control_steps_per_s", "netaif_over_bare",
+                                                          "process_s", "skipped")}), flush=True)
     for part, fn in (("ppo", lambda: bench_ppo(args.ppo_envs, args.quick)), ("sweep", lambda: bench_sweep(args.quick)),
                      ("deploy", lambda: bench_deploy(args.quick))):
         if part not in args.only:
@@ -352,9 +385,14 @@ def merge(reports: list, commit: str = None) -> dict:
     rows = {}
     for r in reports:
         for row in r["loop"]:
-            if "skipped" not in row or row["envs"] not in rows:
-                rows[row["envs"]] = dict(row, settings=r["settings"])
-    merged["loop"] = [rows[n] for n in sorted(rows)]
+            key = (row["envs"], row.get("physics_preset", "legacy-10-iterations"))  # older rows: the one setting
+            if "skipped" not in row or key not in rows:
+                rows[key] = dict(row, settings=r["settings"])
+    # By batch size, presets in the order the runs first named them (the first is the ratio's baseline).
+    order = {}
+    for envs, preset in rows:
+        order.setdefault(preset, len(order))
+    merged["loop"] = [rows[k] for k in sorted(rows, key=lambda k: (k[0], order[k[1]]))]
     for part in ("ppo", "sweep", "deploy"):
         found = [r[part] for r in reports if r.get(part)]
         merged[part] = found[-1] if found else None

@@ -47,8 +47,10 @@ def _time(fn, *args, repeats: int) -> float:
 
 
 def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str, deviation: float,
-               which: tuple = ("bare", "env", "law", "netaif", "replay")) -> dict:
-    """Times the programs named in `which` (bare, env, law, netaif, replay) at one batch size."""
+               which: tuple = ("bare", "env", "law", "netaif", "replay"),
+               physics_preset: str = None) -> dict:
+    """Times the programs named in `which` (bare, env, law, netaif, replay) at one batch size,
+    under `physics_preset` (envs/valve/config.py's PHYSICS_PRESETS; None: the default)."""
     import jax
     import jax.numpy as jnp
     from envs.mjx_import import mjx
@@ -57,6 +59,8 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
 
     run = RunConfig().replace(**{"env.shape": shape, "env.case": case, "env.deviation": deviation,
                                  "envs": n_envs, "iterations": iterations, "chunk": iterations})
+    if physics_preset is not None:
+        run = run.replace(**{"env.scene.physics_preset": physics_preset})
     experiment = rollout.Experiment(run)
     env = experiment.env
     n_sub = run.env.scene.n_substeps
@@ -146,10 +150,14 @@ def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str
     compile_s["parallel_compile_wall"] = time.perf_counter() - start
 
     result = {"envs": n_envs, "iterations": iterations, "n_substeps": n_sub, "compile_s": compile_s,
+              "physics_preset": run.env.scene.physics_preset,
+              "solver": {k: getattr(run.env.scene, k) for k in ("sim_dt_s", "solver_iterations", "ls_iterations",
+                                                                 "solver_tolerance", "cone", "impratio")},
               "setup_wall_s": time.perf_counter() - setup_start}   # init, recording, every compile
     for name, (compiled, args) in programs.items():
         seconds = _time(compiled, *args, repeats=repeats)
         result[f"{name}_physics_steps_per_s"] = n_envs * iterations * n_sub / seconds
+        result[f"{name}_control_steps_per_s"] = n_envs * iterations / seconds
         result[f"{name}_s"] = seconds
     sps = {name: result[f"{name}_physics_steps_per_s"] for name in programs}
     for top, bottom in (("env", "bare"), ("netaif", "env"), ("law", "env"), ("netaif", "law"),

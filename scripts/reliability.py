@@ -99,6 +99,8 @@ def main() -> int:
     parser.add_argument("--iterations", type=int, default=2000)
     parser.add_argument("--batch-envs", dest="batch_envs", type=int, default=0,
                         help="envs per compiled batch (0: the largest stage in one batch)")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override a field of the config, e.g. --set env.scene.physics_preset=legacy-10-iterations")
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
     stages = [parse_stage(s) for s in args.stage]  # bad cells fail here, before any compile
@@ -108,7 +110,15 @@ def main() -> int:
     from netaif_jax import reproduce
     from netaif_jax.config import RunConfig
 
+    from netaif_jax.cli_run import _parse_value
     base = RunConfig.from_json(open(args.config).read()) if args.config else RunConfig()
+    changes = {}
+    for assignment in args.set or []:
+        key, sep, value = assignment.partition("=")
+        if not sep:
+            parser.error(f"--set takes KEY=VALUE, got {assignment!r}")
+        changes[key] = _parse_value(value)
+    base = base.replace(**changes)   # a wrong field fails here, before any compile
     label = args.label or (os.path.splitext(os.path.basename(args.config))[0] if args.config else "defaults")
     os.makedirs(args.out, exist_ok=True)
     layouts = {name: reproduce.layout(cells, lambda cell: SHAPES, seeds) for name, cells, seeds in stages}

@@ -284,6 +284,10 @@ def test_case_c_lowers_friction_uniformly(turn_env, deviation, friction):
     (lambda: ValveConfig(target_deg=0), "target_deg", "> 0.0"),
     (lambda: ValveConfig(case="D"), "case", "allowed"),
     (lambda: ValveConfig(task="reach"), "task", "allowed"),
+    (lambda: ValveConfig().replace(**{"scene.physics_preset": "fastest"}), "scene.physics_preset", "allowed"),
+    (lambda: ValveConfig().replace(**{"scene.solver_iterations": 7}), "scene.solver_iterations", "'custom'"),
+    (lambda: ValveConfig().replace(**{"scene.physics_preset": "custom", "scene.cone": "round"}), "scene.cone",
+     "allowed"),
 ])
 def test_bad_config_fails_at_construction(make, field, rule):
     with pytest.raises(ConfigError) as excinfo:
@@ -291,7 +295,7 @@ def test_bad_config_fails_at_construction(make, field, rule):
     message = str(excinfo.value)
     assert f"'{field}'" in message and rule in message, message
     if rule == "allowed":  # choice errors list the allowed values
-        assert "'turn'" in message or "'square'" in message or "'default'" in message, message
+        assert any(f"'{v}'" in message for v in ("turn", "square", "default", "fast", "elliptic")), message
 
 
 def test_bad_env_config_fails_before_building_a_model(monkeypatch):
@@ -363,6 +367,30 @@ def test_config_json_round_trip():
         ValveConfig.from_dict({"physics": {"grip": 1.0}})
 
 
+def test_physics_presets_resolve_record_and_switch():
+    from envs.valve.config import DEFAULT_PHYSICS_PRESET, PHYSICS_PRESETS, PRESET_FIELDS
+    default = ValveConfig().scene
+    assert default.physics_preset == DEFAULT_PHYSICS_PRESET
+    assert {f: getattr(default, f) for f in PRESET_FIELDS} == PHYSICS_PRESETS[DEFAULT_PHYSICS_PRESET]
+    # The legacy setting stays reproducible, and its numbers are what the JSON records.
+    legacy = ValveConfig().replace(**{"scene.physics_preset": "legacy-10-iterations"})
+    recorded = json.loads(legacy.to_json())["scene"]
+    assert (recorded["solver_iterations"], recorded["ls_iterations"], recorded["sim_dt_s"]) == (10, 10, 0.005)
+    assert ValveConfig.from_json(legacy.to_json()) == legacy
+    model = scene.build_model(legacy)
+    assert (model.opt.iterations, model.opt.ls_iterations, model.opt.timestep) == (10, 10, 0.005)
+    # Moving to another named preset re-resolves every field it sets; "custom" starts from the
+    # current numbers, so one field can change.
+    assert legacy.replace(**{"scene.physics_preset": DEFAULT_PHYSICS_PRESET}) == ValveConfig()
+    custom = legacy.replace(**{"scene.physics_preset": "custom", "scene.solver_iterations": 6})
+    assert (custom.scene.solver_iterations, custom.scene.ls_iterations) == (6, 10)
+    assert scene.build_model(custom).opt.iterations == 6
+    # A config file from before presets (solver numbers, no preset) loads as what it ran under.
+    old = json.loads(legacy.to_json())
+    del old["scene"]["physics_preset"]
+    assert ValveConfig.from_dict(old) == legacy
+
+
 # ----- j) `netaif env info --json` ------------------------------------------------------------------
 def test_cli_env_info_json(capsys):
     from netaif_jax.cli import main
@@ -419,3 +447,47 @@ def test_reset_without_the_solver_steps_exactly_as_a_full_forward(turn_env, turn
     # Not a trivial pass: the random actions moved every arm.
     moved = np.abs(np.asarray(positions_only.pipeline_state.qpos) - np.asarray(start.pipeline_state.qpos))
     assert (moved.max(axis=1) > 1e-3).all()
+
+
+# ----- solver drift: a held valve stays where it is (issue 17's honesty bound) ----------------
+DRIFT_STEPS = 1000   # control steps (10 s) of holding, no command
+DRIFT_BOUND_DEG = 0.5
+
+
+def _held_drift(**overrides):
+    """(max |valve angle| [3] in degrees over DRIFT_STEPS, final grip distance [3] in metres) of
+    a grasped square, triangle and circle under zero actions, default physics and friction."""
+    import jax.numpy as jnp
+    env = envs.make("valve", shape="mixed", **overrides)
+    models, in_axes = env.randomize(jax.random.split(jax.random.PRNGKey(0), N_SHAPES), jnp.arange(N_SHAPES))
+    reset, step = envs.valve.env.batched(env, models, in_axes)
+    zeros = jnp.zeros((N_SHAPES, env.action_size))
+    valve = env.index["valve_qpos"]
+
+    def run(keys):
+        def body(carry, _):
+            state, drift = carry
+            state = step(state, zeros)
+            return (state, jnp.maximum(drift, jnp.abs(state.pipeline_state.qpos[:, valve]))), None
+        state, drift = jax.lax.scan(body, (reset(keys), jnp.zeros(N_SHAPES)), None, length=DRIFT_STEPS)[0]
+        return jnp.degrees(drift), state.metrics["grip_distance_m"]
+
+    drift, grip = jax.jit(run)(jax.random.split(jax.random.PRNGKey(1), N_SHAPES))
+    return np.asarray(drift), np.asarray(grip)
+
+
+def test_default_physics_holds_every_valve_within_half_a_degree_for_1000_steps():
+    """MJX has no noslip solver: too few solver iterations let a held handle creep with no command
+    at all (a circle drifts 23 deg in 10 s at 3 Newton iterations, measured). The default
+    physics preset must keep that solver error below what the task resolves."""
+    drift, grip = _held_drift()
+    assert (drift < DRIFT_BOUND_DEG).all(), dict(zip(SHAPES, drift))
+    assert (grip < 0.005).all(), dict(zip(SHAPES, grip))   # and the grasp is still on the handle
+
+
+@pytest.mark.slow  # one more 1000-step compile and run (~60 s on 2 cores)
+def test_the_drift_bound_fails_a_solver_with_too_few_iterations():
+    """The drift test can fail: 3 Newton / 3 line-search iterations let the held circle creep."""
+    drift, _ = _held_drift(**{"scene.physics_preset": "custom", "scene.solver_iterations": 3,
+                              "scene.ls_iterations": 3})
+    assert drift[SHAPES.index("circle")] > DRIFT_BOUND_DEG, dict(zip(SHAPES, drift))

@@ -63,6 +63,9 @@ class SceneConfig:
 
     # replace(physics_preset=...) re-resolves these unless the same call sets them.
     _preset_fields = PRESET_FIELDS
+    # A scene dict with solver numbers but no preset was written before presets (2026-12-15):
+    # it loads as the setting it ran under.
+    _preset_before_presets = "legacy-10-iterations"
 
     def __post_init__(self):
         check_range("scene.handle_half_width_m", self.handle_half_width_m, 0.005, 0.035)
