@@ -49,6 +49,13 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     from baselines import evaluate
     from netaif_jax.config import ControlLawConfig
 
+    plan = None
+    if method != "pd":
+        from baselines import rl
+        rl_overrides = dict(num_timesteps=timesteps, num_envs=envs, **({"episode_length": episode_length}
+                                                                       if episode_length else {}))
+        rl_overrides.update(overrides or {})
+        plan = rl.training_plan(method, rl.hyperparameters(method, rl_overrides))  # too small: fails here
     env = env_registry.make("valve", env_config)
     os.makedirs(out, exist_ok=True)
     law = ControlLawConfig()
@@ -62,12 +69,6 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
         hyper = {"kp": pd_config.kp, "kd": pd_config.kd, "control_law": law.to_dict()}
         model_bytes = 8  # two float32 gains
     else:
-        from baselines import rl
-        extra_overrides = overrides
-        overrides = dict(num_timesteps=timesteps, num_envs=envs)
-        if episode_length:
-            overrides["episode_length"] = episode_length
-        overrides.update(extra_overrides or {})
 
 
         def progress(step, metrics):
@@ -80,8 +81,16 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
                 print(f"[{method}] steps {step:>10,}  reward {reward:9.2f}  summed |error| {error:9.1f} deg  "
                       f"{sps:9.0f} steps/s", file=sys.stderr, flush=True)
 
-        make_policy, params, hyper, wall_train = rl.train(method, env, seed, overrides, progress)
-        training_iterations = int(hyper["num_timesteps"])
+        make_policy, params, hyper, wall_train = rl.train(method, env, seed, rl_overrides, progress)
+        # What brax trained, by its own count (the last progress call), not what was asked for:
+        # brax rounds num_timesteps up to whole iterations per evaluation epoch.
+        training_iterations = curve[-1]["env_steps"] if curve else plan["env_steps"]
+        if training_iterations != plan["env_steps"]:
+            raise RuntimeError(f"brax trained {training_iterations:,} env steps, but its arithmetic "
+                               f"(baselines.rl.training_plan) says {plan['env_steps']:,}: update training_plan")
+        if training_iterations > timesteps:
+            print(f"[{method}] brax trains whole iterations of {plan['env_steps_per_iteration']:,} env steps: "
+                  f"{training_iterations:,} trained for --timesteps {timesteps:,}", file=sys.stderr, flush=True)
         model_bytes = rl.param_bytes(params)
         from netaif_jax import checkpoint
         checkpoint.save_policy(os.path.join(out, "policy_checkpoint"), training_iterations, params,
@@ -94,13 +103,16 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     flops = None
     if method != "pd":
         from baselines import models
-        flops = models.training_flops(method, hyper, env.observation_size, env.action_size)
+        flops = models.training_flops(method, {**hyper, "num_timesteps": training_iterations},
+                                      env.observation_size, env.action_size)
     summary = {"method": method, "config": {"env": env_config.to_dict(), "hyperparameters": hyper,
                                                   "seed": seed, "eval_envs": eval_envs,
                                                   "eval_iterations": eval_iterations,
                                                   "eval_cases": eval_cases, "eval_deviation": eval_deviation,
                                                   "tolerance_deg": tolerance_deg},
-               "training_iterations": training_iterations,
+               "training_iterations": training_iterations,   # env steps brax trained (its own count)
+               "requested_timesteps": None if method == "pd" else timesteps,
+               "training_plan": plan,
                "training_curve": curve,
                # brax times each epoch after it ran; the first epoch includes compilation.
                "training_env_steps_per_s": curve[-1]["training_env_steps_per_s"] if len(curve) > 1 else None,

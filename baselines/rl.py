@@ -35,6 +35,57 @@ SAC_DEFAULTS: Dict = dict(num_timesteps=5_000_000, num_envs=128, episode_length=
 METHODS = ("ppo", "sac", "sac-noise", "sac-her", "sac-her-noise")
 
 
+def hyperparameters(method: str, overrides: Dict) -> Dict:
+    """The brax trainer arguments `train` uses: the method's defaults, then `overrides`."""
+    if method not in METHODS:
+        raise ValueError(f"unknown RL method {method!r}; allowed: {', '.join(METHODS)}")
+    return {**(PPO_DEFAULTS if method == "ppo" else SAC_DEFAULTS), **overrides}
+
+
+def training_plan(method: str, hyper: Dict) -> Dict:
+    """How many env steps brax will train for `hyper`, by brax 0.14's own arithmetic.
+
+    brax trains whole iterations per evaluation epoch, so num_timesteps is rounded *up*:
+    PPO's iteration is batch_size x unroll_length x num_minibatches x action_repeat env steps
+    (Playground's Panda setting: 163,840), done ceil(T / (epochs x iteration)) times per epoch;
+    SAC's is num_envs x action_repeat env steps, after a prefill of min_replay_size. A request
+    smaller than one iteration is refused here, before anything compiles, because brax would
+    silently train far more than asked. Returns env_steps_per_iteration, iterations and
+    env_steps (what brax will train; `train`'s caller checks it against brax's own count).
+    """
+    from envs.config_util import fail
+    requested = int(hyper["num_timesteps"])
+    epochs = max(int(hyper.get("num_evals", 1)) - 1, 1)
+    repeat = int(hyper.get("action_repeat", 1))
+    if method == "ppo":
+        per_iteration = int(hyper["batch_size"]) * int(hyper["unroll_length"]) * int(hyper["num_minibatches"]) * repeat
+        if (int(hyper["batch_size"]) * int(hyper["num_minibatches"])) % int(hyper["num_envs"]):
+            fail("num_envs", hyper["num_envs"], f"must divide batch_size x num_minibatches = "
+                 f"{hyper['batch_size']} x {hyper['num_minibatches']} (brax PPO collects whole unrolls of every env)")
+        if requested < per_iteration:
+            fail("timesteps", requested, f"is less than one PPO iteration: batch_size {hyper['batch_size']} x "
+                 f"unroll_length {hyper['unroll_length']} x num_minibatches {hyper['num_minibatches']} x action_repeat "
+                 f"{repeat} = {per_iteration:,} env steps, which brax would train in {epochs} evaluation epoch(s) "
+                 f"anyway ({epochs * per_iteration:,} steps). Ask for at least that, or shrink batch_size or "
+                 "num_minibatches (--set)")
+        resets = max(int(hyper.get("num_resets_per_eval", 0)), 1)
+        per_epoch = -(-requested // (epochs * per_iteration * resets))
+        iterations = epochs * per_epoch * resets
+        return {"env_steps_per_iteration": per_iteration, "iterations": iterations,
+                "env_steps": iterations * per_iteration, "prefill_env_steps": 0}
+    per_iteration = int(hyper["num_envs"]) * repeat
+    prefill = -(-int(hyper["min_replay_size"]) // int(hyper["num_envs"])) * per_iteration
+    if requested < prefill + per_iteration:
+        fail("timesteps", requested, f"is less than SAC's replay prefill plus one iteration: min_replay_size "
+             f"{hyper['min_replay_size']} rounds to {prefill:,} prefill env steps, and one iteration is num_envs "
+             f"{hyper['num_envs']} x action_repeat {repeat} = {per_iteration:,}. Ask for at least "
+             f"{prefill + per_iteration:,}, or lower min_replay_size (--set)")
+    per_epoch = -(-(requested - prefill) // (epochs * per_iteration))
+    iterations = epochs * per_epoch
+    return {"env_steps_per_iteration": per_iteration, "iterations": iterations,
+            "env_steps": prefill + iterations * per_iteration, "prefill_env_steps": prefill}
+
+
 def train(method: str, env, seed: int, overrides: Dict, progress: Callable | None = None,
           ou: Optional[noise.OUConfig] = None, her_probability: float = 0.8
           ) -> Tuple[Callable, object, Dict, float]:
@@ -44,14 +95,12 @@ def train(method: str, env, seed: int, overrides: Dict, progress: Callable | Non
     domain-randomization and episode wrappers); sac-her relabels sampled replay batches with
     achieved goals (a replay-buffer subclass); sac-her-noise does both.
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown RL method {method!r}; allowed: {', '.join(METHODS)}")
+    hyper = hyperparameters(method, overrides)
+    training_plan(method, hyper)   # a request brax would round far up fails here, before compiling
     if method == "ppo":
         from brax.training.agents.ppo import train as trainer
-        hyper = {**PPO_DEFAULTS, **overrides}
     else:
         from brax.training.agents.sac import train as trainer
-        hyper = {**SAC_DEFAULTS, **overrides}
     extra = {}
     recorded = dict(hyper)
     if method.endswith("noise"):

@@ -60,7 +60,9 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
              for line in capsys.readouterr().err.splitlines() if line.startswith("[ppo] steps")]
     assert steps and steps[-1] >= 2000                 # it really stepped the env that far
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["training_iterations"] == 2000 and summary["model_bytes"] > 10_000
+    # training_iterations is brax's own count of what it trained (its last progress step).
+    assert summary["training_iterations"] == steps[-1] == summary["training_plan"]["env_steps"] == 2000
+    assert summary["model_bytes"] > 10_000
     assert 0 < summary["training_tflops"] < 0.1        # 2,000 steps, ~100 small updates: GFLOPs, not TFLOPs
     assert set(summary["per_case"]) == {"B", "C"} and set(summary["per_shape"]) == set(SHAPES)
     assert all(np.isfinite(block["accuracy_pct"]) for block in summary["per_case"].values())
@@ -75,6 +77,32 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     assert sorted(result["shape_id"].tolist()) == [0, 1, 2]
     reloaded = evaluate.summary(result, config.target_deg)
     assert reloaded["final_error_deg"] == summary["final_error_deg"]
+
+
+def test_training_plan_follows_brax_rounding_up_to_whole_iterations():
+    from baselines import rl
+    # Playground's Panda PPO setting: 8M asked, 5 evaluations -> 4 epochs of 13 iterations of 163,840.
+    plan = rl.training_plan("ppo", rl.hyperparameters("ppo", {"num_timesteps": 8_000_000}))
+    assert plan == {"env_steps_per_iteration": 163_840, "iterations": 52, "env_steps": 8_519_680,
+                    "prefill_env_steps": 0}
+    sac = rl.training_plan("sac", rl.hyperparameters("sac", {"num_timesteps": 10_000, "num_envs": 128,
+                                                             "min_replay_size": 1000, "num_evals": 3}))
+    # prefill ceil(1000 / 128) = 8 actor steps of 128; then 2 epochs of ceil(8976 / 256) = 36.
+    assert sac == {"env_steps_per_iteration": 128, "iterations": 72, "env_steps": 1024 + 72 * 128,
+                   "prefill_env_steps": 1024}
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["ppo", "--timesteps", "20000", "--envs", "16"], "163,840 env steps"),
+    (["sac", "--timesteps", "5000", "--envs", "16"], "8,192 prefill env steps"),
+    (["ppo", "--timesteps", "200000", "--envs", "300"], "must divide batch_size x num_minibatches"),
+])
+def test_a_request_brax_would_round_far_up_is_refused_before_compiling(tmp_path, capsys, argv, needle):
+    from netaif_jax import cli
+    code = cli.main(["baseline", *argv, "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert code == 2 and needle in err, err
+    assert not (tmp_path / "run").exists()    # nothing was built or written
 
 
 def test_policy_checkpoint_round_trip_is_bit_exact(tmp_path):

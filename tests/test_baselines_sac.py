@@ -40,6 +40,7 @@ def test_sac_family_trains_and_evaluates_through_the_shared_harness(env, method)
     make_policy, params, hyper, wall_s = rl.train(
         method, env, seed=0, overrides=TINY_SAC, progress=lambda step, metrics: seen.append((step, dict(metrics))))
     assert seen[-1][0] >= 2000                                   # it really stepped the env that far
+    assert seen[-1][0] == rl.training_plan(method, {**rl.SAC_DEFAULTS, **TINY_SAC})["env_steps"]
     assert np.isfinite(seen[-1][1]["eval/episode_reward"])
     assert ("ou_noise" in hyper) == method.endswith("noise")
     assert ("her_probability" in hyper) == ("her" in method)
