@@ -22,12 +22,14 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
           timesteps: int = 2_000_000, envs: int = 256, episode_length: int = 0, eval_envs: int = 12,
           eval_iterations: int = 1000, eval_cases: Sequence[str] = (), eval_deviation: Optional[float] = None,
           tolerance_deg: float = 0.5, seed: int = 0, overrides: Optional[Dict] = None, out: str = "runs/baseline",
-          progress_log: bool = True) -> dict:
+          progress_log: bool = True, reward: str = "dense") -> dict:
     """Trains `method` (ppo, sac, sac-noise, sac-her, sac-her-noise; pd needs no training) on the
     valve env, checkpoints the policy, evaluates it, writes OUT/summary.json and returns it.
 
     overrides: brax trainer arguments (e.g. {"learning_rate": 3e-4}); eval_cases: also evaluate
-    under these randomization cases at eval_deviation (default: the training deviation).
+    under these randomization cases at eval_deviation (default: the training deviation);
+    reward: the env's training reward, "dense", "shaped" or "sparse" (envs/valve/config.py).
+    The evaluation does not read the reward: every method is judged on the final angle error.
     """
     eval_cases = list(eval_cases)
     from envs.config_util import check_choice, check_positive_int
@@ -40,7 +42,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     for eval_case in eval_cases:
         check_choice("eval_cases", eval_case, CASES)
     env_config = ValveConfig(task=task, shape="mixed" if shape == "all" else shape,
-                             case=case, deviation=deviation)
+                             case=case, deviation=deviation, reward=reward)
     from netaif_jax import runtime
     runtime.configure()
     import jax
@@ -73,12 +75,12 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
 
         def progress(step, metrics):
             error = float(metrics.get("eval/episode_angle_error_deg", float("nan")))
-            reward = float(metrics.get("eval/episode_reward", float("nan")))
+            eval_reward = float(metrics.get("eval/episode_reward", float("nan")))
             sps = float(metrics.get("training/sps", float("nan")))
-            curve.append({"env_steps": int(step), "eval_reward": reward, "eval_summed_error_deg": error,
+            curve.append({"env_steps": int(step), "eval_reward": eval_reward, "eval_summed_error_deg": error,
                           "training_env_steps_per_s": sps})
             if progress_log:
-                print(f"[{method}] steps {step:>10,}  reward {reward:9.2f}  summed |error| {error:9.1f} deg  "
+                print(f"[{method}] steps {step:>10,}  reward {eval_reward:9.2f}  summed |error| {error:9.1f} deg  "
                       f"{sps:9.0f} steps/s", file=sys.stderr, flush=True)
 
         make_policy, params, hyper, wall_train = rl.train(method, env, seed, rl_overrides, progress)

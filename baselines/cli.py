@@ -21,7 +21,7 @@ def cmd_baseline(args) -> int:
                     timesteps=args.timesteps, envs=args.envs, episode_length=args.episode_length,
                     eval_envs=args.eval_envs, eval_iterations=args.eval_iterations, eval_cases=args.eval_cases,
                     eval_deviation=args.eval_deviation, tolerance_deg=args.tolerance_deg, seed=args.seed,
-                    overrides=overrides, out=args.out)
+                    overrides=overrides, out=args.out, reward=args.reward)
     from netaif_jax.cli_run import format_rows
     print(format_rows(summary))
     for case, block in summary["per_case"].items():
@@ -53,6 +53,8 @@ def add_commands(sub) -> None:
     p.add_argument("--timesteps", type=int, default=2_000_000)
     p.add_argument("--envs", type=int, default=256, help="training envs")
     p.add_argument("--episode-length", dest="episode_length", type=int, default=0)
+    p.add_argument("--reward", default="dense", help="training reward: dense, shaped or sparse (recorded in "
+                                                     "the summary's env config)")
     p.add_argument("--eval-envs", dest="eval_envs", type=int, default=12)
     p.add_argument("--eval-iterations", dest="eval_iterations", type=int, default=1000)
     p.add_argument("--eval-cases", dest="eval_cases", nargs="*", default=[], metavar="CASE",

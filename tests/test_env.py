@@ -367,6 +367,39 @@ def test_config_json_round_trip():
         ValveConfig.from_dict({"physics": {"grip": 1.0}})
 
 
+def test_shaped_reward_adds_bonuses_near_the_goal_and_costs_for_jerk_speed_and_grip():
+    """reward="shaped": each term on hand-made numbers (eager, no compile)."""
+    import jax.numpy as jnp
+    from envs.mjx_import import mjx
+    from envs.valve.env import angle_reward
+    cfg = ValveConfig(reward="shaped")
+    w = cfg.shaping
+    for error_deg in (45.0, 3.0, 0.2):   # far, near, inside the 0.5 deg tolerance
+        expected = (-error_deg / 45.0 + w.near_bonus * (1 - math.tanh(error_deg / w.near_scale_deg))
+                    + w.success_bonus * (error_deg < 0.5))
+        assert float(angle_reward(jnp.float32(error_deg), cfg)) == pytest.approx(expected, rel=1e-5)
+    assert float(angle_reward(jnp.float32(0.2), cfg)) > 1.0 > float(angle_reward(jnp.float32(3.0), cfg))
+    env = envs.make("valve", cfg)
+    data = mjx.make_data(env.sys)
+    qvel = np.zeros(env.mj_model.nv, np.float32)
+    qvel[env.index["arm_qvel"]] = [0.1, 0.2, 0.0, 0.0, 0.0, -0.2]
+    data = data.replace(qvel=jnp.asarray(qvel))
+    info = {"angle_error_deg": jnp.float32(10.0), "grip_pos_m": jnp.array([0.0, 0.0, 0.01]),
+            "handle_pos_m": jnp.zeros(3)}
+    action, previous = jnp.full(7, 0.5), jnp.zeros(7)
+    reward, terms = env._reward(info, action, previous, data)
+    jerk, speed = 7 * 0.25, 0.01 + 0.04 + 0.04
+    assert float(terms["shaping"]) == pytest.approx(-(w.action_rate_cost * jerk + w.joint_velocity_cost * speed
+                                                      + w.grip_cost_per_m * 0.01), rel=1e-5)
+    assert float(terms["effort"]) == pytest.approx(-1e-3 * 7 * 0.25, rel=1e-5)
+    assert float(reward) == pytest.approx(float(terms["angle"] + terms["effort"] + terms["shaping"]), rel=1e-6)
+    # dense has no shaping term; sparse is the goal term alone.
+    _, dense_terms = envs.make("valve", ValveConfig())._reward(info, action, previous, data)
+    assert float(dense_terms["shaping"]) == 0.0
+    sparse_reward, _ = envs.make("valve", ValveConfig(reward="sparse"))._reward(info, action, previous, data)
+    assert float(sparse_reward) == -1.0
+
+
 def test_physics_presets_resolve_record_and_switch():
     from envs.valve.config import DEFAULT_PHYSICS_PRESET, PHYSICS_PRESETS, PRESET_FIELDS
     default = ValveConfig().scene

@@ -53,6 +53,20 @@ def test_relabel_probability_zero_changes_nothing_and_sparse_reward_uses_toleran
     np.testing.assert_allclose(out.reward, [0.0, 0.0])       # relabelled: success
 
 
+def test_shaped_reward_relabels_its_goal_term_and_keeps_the_shaping():
+    """HER swaps only the goal term: shaped's bonuses follow the new goal, its costs stay."""
+    from envs.valve.env import angle_reward
+    batch, effort, _ = _batch()
+    shaped = ValveConfig(reward="shaped")
+    costs = jnp.array([-0.05, -0.3])                        # shaping + effort of the stored step
+    old_goal_term = angle_reward(jnp.array([35.0, 15.0]), shaped)
+    batch = batch._replace(reward=old_goal_term + costs)
+    out = her.relabel(batch, jax.random.PRNGKey(0), shaped, probability=1.0)
+    # Reached exactly: the goal term is the full near bonus plus the success bonus.
+    at_goal = shaped.shaping.near_bonus + shaped.shaping.success_bonus
+    np.testing.assert_allclose(out.reward, at_goal + costs, rtol=1e-5)
+
+
 def test_ou_noise_is_mean_reverting_and_its_scale_anneals():
     config = noise.OUConfig(theta=0.2, sigma_start=0.4, sigma_end=0.1, anneal_steps=100)
     assert float(noise.sigma(config, 0)) == pytest.approx(0.4)

@@ -18,7 +18,7 @@ TASKS: Tuple[str, ...] = ("turn", "full")
 CASES: Tuple[str, ...] = ("default", "A", "B", "C")
 DIRECTIONS: Tuple[str, ...] = ("clockwise", "counterclockwise")
 CONES: Tuple[str, ...] = ("elliptic", "pyramidal")
-REWARDS: Tuple[str, ...] = ("dense", "sparse")
+REWARDS: Tuple[str, ...] = ("dense", "shaped", "sparse")
 FILTERS: Tuple[str, ...] = ("none", "kalman", "kalman+lowpass")  # paper Table 6 cases A, B, C
 
 
@@ -172,6 +172,25 @@ class FilterConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ShapingConfig:
+    """Weights of reward="shaped", after ROBEL's D'Claw Turn and MuJoCo Playground's manipulation
+    rewards: the dense angle term plus bonuses near and inside the goal, and costs on jerky
+    actions, fast joints and a gripper that leaves the handle. Per control step."""
+
+    near_bonus: float = 0.5            # + near_bonus * (1 - tanh(|error| / near_scale_deg))
+    near_scale_deg: float = 3.0
+    success_bonus: float = 1.0         # + inside success_tolerance_deg
+    action_rate_cost: float = 0.02     # - cost * |action - previous action|^2 (actions in [-1, 1])
+    joint_velocity_cost: float = 0.01  # - cost * |arm joint velocities|^2, (rad/s)^2
+    grip_cost_per_m: float = 20.0      # - cost * |grip site - handle| in metres: 1 cm off costs 0.2
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            check_range(f"shaping.{f.name}", getattr(self, f.name), 0.0)
+        check_range("shaping.near_scale_deg", self.near_scale_deg, 0.0, 90.0, low_inclusive=False)
+
+
+@dataclasses.dataclass(frozen=True)
 class ValveConfig:
     """The valve-turning environment: task, goal, shapes, randomization case and disturbances."""
 
@@ -193,6 +212,7 @@ class ValveConfig:
     physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
     disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
     filter: FilterConfig = dataclasses.field(default_factory=FilterConfig)
+    shaping: ShapingConfig = dataclasses.field(default_factory=ShapingConfig)   # read when reward="shaped"
 
     def __post_init__(self):
         check_choice("task", self.task, TASKS)
@@ -207,7 +227,7 @@ class ValveConfig:
         check_range("success_tolerance_deg", self.success_tolerance_deg, 0.0, 45.0, low_inclusive=False)
         check_range("max_joint_speed_rad_s", self.max_joint_speed_rad_s, 0.0, low_inclusive=False)
         for name, cls in (("scene", SceneConfig), ("physics", PhysicsConfig),
-                          ("disturbance", DisturbanceConfig), ("filter", FilterConfig)):
+                          ("disturbance", DisturbanceConfig), ("filter", FilterConfig), ("shaping", ShapingConfig)):
             if not isinstance(getattr(self, name), cls):
                 fail(name, getattr(self, name), f"must be a {cls.__name__}")
         nyquist_hz = 0.5 / self.scene.ctrl_dt_s  # the filter runs once per control step

@@ -60,11 +60,17 @@ def observation_slice(name: str) -> slice:
 def angle_reward(abs_error_deg: jax.Array, config: ValveConfig) -> jax.Array:
     """The goal term of the reward, a function of |desired - achieved| only (HER relabels it).
 
-    dense: -|error| / target; sparse: -1 outside the success tolerance, else 0.
+    dense: -|error| / target; sparse: -1 outside the success tolerance, else 0; shaped: dense
+    plus near_bonus * (1 - tanh(|error| / near_scale_deg)) plus success_bonus inside the tolerance.
     """
     if config.reward == "sparse":
         return -(abs_error_deg > config.success_tolerance_deg).astype(jnp.float32)
-    return -abs_error_deg / config.target_deg
+    dense = -abs_error_deg / config.target_deg
+    if config.reward == "shaped":
+        w = config.shaping
+        return (dense + w.near_bonus * (1.0 - jnp.tanh(abs_error_deg / w.near_scale_deg))
+                + w.success_bonus * (abs_error_deg < config.success_tolerance_deg))
+    return dense
 
 
 class ValveEnv(Env):
@@ -171,7 +177,7 @@ class ValveEnv(Env):
         info.update(self._measure(data, obs_key, info["target_angle_rad"]))
         self._filter(info, first=True)
         zero = jnp.zeros(())
-        metrics = self._metrics(info, zero, zero, zero)
+        metrics = self._metrics(info, {"angle": zero, "effort": zero, "shaping": zero}, zero)
         return State(pipeline_state=data, obs=self._observation(data, info), reward=zero,
                      done=zero, metrics=metrics, info=info)
 
@@ -181,6 +187,7 @@ class ValveEnv(Env):
         ix = self.index
         data_before = state.pipeline_state
         info = dict(state.info)
+        previous_action = info["previous_action"]
         action_finite = jnp.all(jnp.isfinite(action))
         action = jnp.where(jnp.isfinite(action), jnp.clip(action, -1.0, 1.0), 0.0)
 
@@ -217,11 +224,11 @@ class ValveEnv(Env):
         info["previous_action"] = action
         info.update(self._measure(data, obs_key, info["target_angle_rad"], disturbance))
         self._filter(info, first=False)
-        reward, angle_term, effort_term = self._reward(info, action)
+        reward, terms = self._reward(info, action, previous_action, data)
         reward = jnp.where(frozen, 0.0, reward)
         done = jnp.maximum(state.done, failed_now.astype(jnp.float32))
         # Keep keys wrappers added (brax's EvalWrapper puts 'reward' in at reset).
-        metrics = {**state.metrics, **self._metrics(info, angle_term, effort_term, failed_now.astype(jnp.float32))}
+        metrics = {**state.metrics, **self._metrics(info, terms, failed_now.astype(jnp.float32))}
         return state.replace(pipeline_state=data, obs=self._observation(data, info), reward=reward,
                              done=done, metrics=metrics, info=info)
 
@@ -341,29 +348,42 @@ class ValveEnv(Env):
         ])
         return jnp.where(jnp.isfinite(obs), obs, 0.0)
 
-    def _reward(self, info, action):
-        """Dense: -|angle error| / |target| - effort (and, for `full`, - reach distance).
+    def _reward(self, info, action, previous_action, data):
+        """(reward, {"angle", "effort", "shaping"} terms); reward = their sum, minus the reach
+        distance in the `full` task for dense.
 
-        Sparse (FetchReach-style, as in the paper's RL runs): -1 per step until within tolerance.
+        dense: -|angle error| / |target| - effort. sparse (FetchReach-style, as in the paper's RL
+        runs): -1 per step until within tolerance. shaped: the angle term with its near and
+        success bonuses (angle_reward), the effort, and shaping = -(action-rate, arm joint
+        velocity and grip-distance costs), which replaces the full task's reach term.
         """
         cfg = self.config
         angle_term = angle_reward(jnp.abs(info["angle_error_deg"]), cfg)
+        zero = jnp.zeros((), jnp.float32)
         if cfg.reward == "sparse":
-            return angle_term, angle_term, jnp.zeros(())
-        effort = 1e-3 * jnp.sum(action ** 2)
-        reward = angle_term - effort
-        if cfg.task == "full":
-            reward = reward - 5.0 * jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"])
-        return reward, angle_term, -effort
+            return angle_term, {"angle": angle_term, "effort": zero, "shaping": zero}
+        effort = -1e-3 * jnp.sum(action ** 2)
+        shaping = zero
+        grip_distance_m = jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"])
+        if cfg.reward == "shaped":
+            w = cfg.shaping
+            shaping = -(w.action_rate_cost * jnp.sum((action - previous_action) ** 2)
+                        + w.joint_velocity_cost * jnp.sum(data.qvel[self.index["arm_qvel"]] ** 2)
+                        + w.grip_cost_per_m * grip_distance_m)
+        reward = angle_term + effort + shaping
+        if cfg.task == "full" and cfg.reward == "dense":
+            reward = reward - 5.0 * grip_distance_m
+        return reward, {"angle": angle_term, "effort": effort, "shaping": shaping}
 
-    def _metrics(self, info, angle_term, effort_term, failed_now) -> dict:
+    def _metrics(self, info, terms, failed_now) -> dict:
         error_deg = jnp.abs(info["angle_error_deg"])
         return {
             "angle_error_deg": error_deg,
             "success": (error_deg < self.config.success_tolerance_deg).astype(jnp.float32),
             "grip_distance_m": jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"]),
-            "reward_angle": jnp.asarray(angle_term, jnp.float32),
-            "reward_effort": jnp.asarray(effort_term, jnp.float32),
+            "reward_angle": jnp.asarray(terms["angle"], jnp.float32),
+            "reward_effort": jnp.asarray(terms["effort"], jnp.float32),
+            "reward_shaping": jnp.asarray(terms["shaping"], jnp.float32),
             "failed": failed_now,
         }
 
