@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Issue 17 on one GPU, in resumable stages (each writes its results as it finishes; rerunning
+# skips finished ones). Run from the repository root on the device machine:
+#
+#   bash scripts/gpu_physics.sh pick      # solver candidates on tuning seeds (100000+): NetAIF
+#                                         # converged / grasp lost per shape, default and case C
+#   bash scripts/gpu_physics.sh levers    # bare-physics cost of each lever (bench_physics.py)
+#   bash scripts/gpu_physics.sh bench     # bench.py: NetAIF loop per preset at 4k / 16k / 64k envs
+#   bash scripts/gpu_physics.sh table4    # the full Table 4 grid under the default preset, timed
+#
+# Results go to $OUT (the device call's output folder) or ./runs/gpu_physics.
+set -u
+source scripts/gpu_setup.sh
+export NETAIF_JAX_CACHE=${NETAIF_JAX_CACHE:-/tmp/xla}
+OUT=${OUT:-runs/gpu_physics}
+mkdir -p "$OUT/pick" "$OUT/table4"
+case "${1:-}" in
+  pick)
+    # label:preset:iterations:line-search iterations (custom presets name their numbers)
+    for v in ${PICK:-legacy:legacy-10-iterations:0:0 c66:custom:6:6 c84:custom:8:4 c63:custom:6:3}; do
+      IFS=: read -r label preset n l <<< "$v"
+      set_args=(--set "env.scene.physics_preset=$preset")
+      [ "$preset" = custom ] && set_args+=(--set "env.scene.solver_iterations=$n" --set "env.scene.ls_iterations=$l")
+      timeout "${PICK_TIMEOUT_S:-120}" python3 scripts/reliability.py --label "$label" --first-seed 100000 \
+        --stage "pick=default,C:0.75:${PICK_SEEDS:-512}" "${set_args[@]}" --out "$OUT/pick" > "$OUT/pick_$label.log" 2>&1
+      grep -v "it/s" "$OUT/pick_$label.log" | grep "^| $label\|wall" | cut -c1-150
+    done ;;
+  levers)
+    python3 scripts/bench_physics.py --envs "${ENVS:-16384}" --steps 100 --out "$OUT/levers.json" | grep -v '^{' ;;
+  bench)
+    python3 scripts/bench.py --sizes ${SIZES:-4096 16384 65536} --only loop --which bare netaif replay \
+      --time-budget-s "${BUDGET_S:-500}" --out "$OUT/bench.json" \
+      --markdown "$OUT/bench.md" --plots "$OUT" | grep -v Warn | tail -8 ;;
+  table4)
+    python3 scripts/reliability.py --label "${LABEL:-defaults}" --stage "table4=default,A:0.75,B:0.75,C:0.75:1024" \
+      ${SET:+--set "$SET"} --out "$OUT/table4" > "$OUT/table4_${LABEL:-defaults}.log" 2>&1
+    grep -v "it/s" "$OUT/table4_${LABEL:-defaults}.log" | tail -16 ;;
+  *) echo "usage: bash scripts/gpu_physics.sh pick|levers|bench|table4" >&2; exit 2 ;;
+esac
