@@ -28,6 +28,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
 
     overrides: brax trainer arguments (e.g. {"learning_rate": 3e-4}); eval_cases: also evaluate
     under these randomization cases at eval_deviation (default: the training deviation);
+    episode_length: RL training episodes in control steps (0: eval_iterations, the judged horizon);
     reward: the env's training reward, "dense", "shaped" or "sparse" (envs/valve/config.py).
     The evaluation does not read the reward: every method is judged on the final angle error.
     """
@@ -54,8 +55,10 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     plan = None
     if method != "pd":
         from baselines import rl
-        rl_overrides = dict(num_timesteps=timesteps, num_envs=envs, **({"episode_length": episode_length}
-                                                                       if episode_length else {}))
+        # The fair protocol: RL trains on episodes as long as the horizon it is judged at
+        # (eval_iterations control steps), unless told otherwise. A policy trained on 500-step
+        # episodes and judged at 2,000 has never seen steps 500-2,000.
+        rl_overrides = dict(num_timesteps=timesteps, num_envs=envs, episode_length=episode_length or eval_iterations)
         rl_overrides.update(overrides or {})
         plan = rl.training_plan(method, rl.hyperparameters(method, rl_overrides))  # too small: fails here
     env = env_registry.make("valve", env_config)

@@ -42,14 +42,17 @@ def main(argv=None) -> int:
     known.add_argument("--envs", type=int, default=256)
     known.add_argument("--seed", type=int, default=0)
     known.add_argument("--episode-length", dest="episode_length", type=int, default=0)
+    known.add_argument("--eval-iterations", dest="eval_iterations", type=int, default=1000)
+    known.add_argument("--reward", default="dense")
     known.add_argument("--set", action="append", default=[])
     env_args, _ = known.parse_known_args(rest)
     config = ValveConfig(task=env_args.task, shape="mixed" if env_args.shape == "all" else env_args.shape,
-                         case=env_args.case, deviation=env_args.deviation)
+                         case=env_args.case, deviation=env_args.deviation, reward=env_args.reward)
     overrides = {k: json.loads(v) for k, v in (a.split("=", 1) for a in env_args.set)}
     overrides.update(num_timesteps=args.epoch_steps, num_envs=env_args.envs, num_evals=2)
-    if env_args.episode_length:  # as `netaif baseline` passes it, so both build the same program
-        overrides["episode_length"] = env_args.episode_length
+    # As `netaif baseline` sets it (episodes as long as the judged horizon unless given), so the
+    # calibration epoch and the training run build the same program.
+    overrides["episode_length"] = env_args.episode_length or env_args.eval_iterations
 
     start = time.perf_counter()
     speeds = []
