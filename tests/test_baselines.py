@@ -49,8 +49,9 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     out = tmp_path / "ppo"
     # num_evals=1: brax evaluates once, after training. With 2 it also evaluates before training
     # and compiles its eval unroll a second time (measured: +28-50 s of a cold 2-core run).
+    # reward "shaped" here, "dense" in the SAC test, "sparse" with HER (slow set): each option trains.
     code = cli.main(["baseline", "ppo", "--shape", "mixed", "--case", "A", "--deviation", "0.75",
-                     "--timesteps", "2000", "--envs", "4", "--episode-length", "50",
+                     "--timesteps", "2000", "--envs", "4", "--episode-length", "50", "--reward", "shaped",
                      "--set", "unroll_length=5", "--set", "batch_size=4", "--set", "num_minibatches=2",
                      "--set", "num_updates_per_batch=1", "--set", "num_evals=1", "--set", "num_eval_envs=4",
                      "--eval-envs", "3", "--eval-iterations", "20", "--eval-cases", "B", "C",
@@ -68,7 +69,8 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     assert all(np.isfinite(block["accuracy_pct"]) for block in summary["per_case"].values())
     assert summary["per_case"]["B"]["final_error_deg"]["median"] != summary["final_error_deg"]["median"]
 
-    config = ValveConfig(shape="mixed", case="A", deviation=0.75)
+    assert summary["config"]["env"]["reward"] == "shaped"          # recorded with the run
+    config = ValveConfig(shape="mixed", case="A", deviation=0.75, reward="shaped")
     env = envs.make("valve", config)
     policy, init_state, loaded = models.load_policy(str(out), env)
     assert loaded["method"] == "ppo"

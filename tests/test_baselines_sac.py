@@ -37,6 +37,8 @@ def env():
                                     pytest.param("sac-her-noise", marks=pytest.mark.slow)])
 def test_sac_family_trains_and_evaluates_through_the_shared_harness(env, method):
     seen = []
+    if "her" in method:   # HER as the paper ran it: the sparse reward
+        env = envs.make("valve", CONFIG.replace(reward="sparse"))
     make_policy, params, hyper, wall_s = rl.train(
         method, env, seed=0, overrides=TINY_SAC, progress=lambda step, metrics: seen.append((step, dict(metrics))))
     assert seen[-1][0] >= 2000                                   # it really stepped the env that far
