@@ -17,7 +17,7 @@ mkdir -p "$OUT/pick" "$OUT/table4"
 case "${1:-}" in
   pick)
     # label:preset:iterations:line-search iterations (custom presets name their numbers)
-    for v in ${PICK:-legacy:legacy-10-iterations:0:0 c66:custom:6:6 c84:custom:8:4 c63:custom:6:3}; do
+    for v in ${PICK:-legacy:legacy-10-iterations:0:0 c66:custom:6:6 c84:custom:8:4 c88:custom:8:8}; do
       IFS=: read -r label preset n l <<< "$v"
       set_args=(--set "env.scene.physics_preset=$preset")
       [ "$preset" = custom ] && set_args+=(--set "env.scene.solver_iterations=$n" --set "env.scene.ls_iterations=$l")
