@@ -50,7 +50,8 @@ DEFAULT_VARIANTS = {
                                                     "scene.ls_iterations": 4, "scene.sim_dt_s": 0.01}},
     "newton 4/4, pyramidal": {"overrides": {"scene.physics_preset": "custom", "scene.solver_iterations": 4,
                                             "scene.ls_iterations": 4, "scene.cone": "pyramidal"}},
-    "preset fast": {"overrides": {"scene.physics_preset": "fast"}},
+    "preset newton-8": {"overrides": {"scene.physics_preset": "newton-8"}},
+    "preset newton-6": {"overrides": {"scene.physics_preset": "newton-6"}},
 }
 
 

@@ -4,6 +4,7 @@
 #
 #   bash scripts/gpu_physics.sh pick      # solver candidates on tuning seeds (100000+): NetAIF
 #                                         # converged / grasp lost per shape, default and case C
+#   bash scripts/gpu_physics.sh choose    # the fastest preset within 4 points of legacy everywhere
 #   bash scripts/gpu_physics.sh levers    # bare-physics cost of each lever (bench_physics.py)
 #   bash scripts/gpu_physics.sh bench     # bench.py: NetAIF loop per preset at 4k / 16k / 64k envs
 #   bash scripts/gpu_physics.sh table4    # the full Table 4 grid under the default preset, timed
@@ -17,7 +18,7 @@ mkdir -p "$OUT/pick" "$OUT/table4"
 case "${1:-}" in
   pick)
     # label:preset:iterations:line-search iterations (custom presets name their numbers)
-    for v in ${PICK:-legacy:legacy-10-iterations:0:0 c66:custom:6:6 c84:custom:8:4 c88:custom:8:8}; do
+    for v in ${PICK:-legacy:legacy-10-iterations:0:0 newton-6:newton-6:0:0 newton-8:newton-8:0:0}; do
       IFS=: read -r label preset n l <<< "$v"
       set_args=(--set "env.scene.physics_preset=$preset")
       [ "$preset" = custom ] && set_args+=(--set "env.scene.solver_iterations=$n" --set "env.scene.ls_iterations=$l")
@@ -27,13 +28,35 @@ case "${1:-}" in
     done ;;
   levers)
     python3 scripts/bench_physics.py --envs "${ENVS:-16384}" --steps 100 --out "$OUT/levers.json" | grep -v '^{' ;;
+  choose)
+    # The pre-registered rule: the fastest preset whose NetAIF converged share is within 4 points
+    # of legacy's in every (case, shape) cell of the pick stage (tuning seeds); prints its name.
+    python3 - "$OUT/pick" <<'PY'
+import json, os, sys
+rows = lambda label: {(r["case"], r["shape"]): r for r in json.load(open(os.path.join(sys.argv[1], f"{label}__pick.json")))["rows"]}
+legacy = rows("legacy")
+for preset in ("newton-6", "newton-8"):
+    try:
+        mine = rows(preset)
+    except FileNotFoundError:
+        continue
+    gaps = {k: legacy[k]["converged_fraction"] - mine[k]["converged_fraction"] for k in legacy}
+    print(f"{preset}: worst converged gap to legacy {max(gaps.values()):+.3f} at {max(gaps, key=gaps.get)}", file=sys.stderr)
+    if max(gaps.values()) <= 0.04:
+        print(preset)
+        break
+else:
+    print("legacy-10-iterations")
+PY
+    ;;
   bench)
-    python3 scripts/bench.py --sizes ${SIZES:-4096 16384 65536} --only loop --which bare netaif replay \
+    python3 scripts/bench.py --sizes ${SIZES:-4096 16384 65536} --only loop --which ${WHICH:-bare netaif replay} \
+      --presets ${PRESETS:-legacy-10-iterations newton-6 newton-8} --repeats ${REPEATS:-2} \
       --time-budget-s "${BUDGET_S:-500}" --out "$OUT/bench.json" \
       --markdown "$OUT/bench.md" --plots "$OUT" | grep -v Warn | tail -8 ;;
   table4)
     python3 scripts/reliability.py --label "${LABEL:-defaults}" --stage "table4=default,A:0.75,B:0.75,C:0.75:1024" \
       ${SET:+--set "$SET"} --out "$OUT/table4" > "$OUT/table4_${LABEL:-defaults}.log" 2>&1
     grep -v "it/s" "$OUT/table4_${LABEL:-defaults}.log" | tail -16 ;;
-  *) echo "usage: bash scripts/gpu_physics.sh pick|levers|bench|table4" >&2; exit 2 ;;
+  *) echo "usage: bash scripts/gpu_physics.sh pick|choose|levers|bench|table4" >&2; exit 2 ;;
 esac

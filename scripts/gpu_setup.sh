@@ -8,7 +8,7 @@
 #     mujoco-studio-wasm==4.0.1 mujoco-mjx==3.17.0 brax==0.14.2 jaxopt ml-collections tensorboardx trimesh \
 #     glfw pyopengl websockets flask flask-cors optuna alembic colorlog sqlalchemy mako
 # and pass carry=[".whl"] to the device call. Usage there:  source scripts/gpu_setup.sh && python3 ...
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
+[ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
   .whl/mujoco*.whl .whl/glfw*.whl .whl/pyopengl*.whl .whl/websockets*.whl .whl/brax*.whl \
   .whl/jaxopt*.whl .whl/ml_collections*.whl .whl/tensorboardx*.whl .whl/trimesh*.whl .whl/optuna*.whl \
   .whl/alembic*.whl .whl/colorlog*.whl .whl/sqlalchemy*.whl .whl/mako*.whl .whl/flask*.whl 2>/dev/null

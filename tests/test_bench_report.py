@@ -50,13 +50,13 @@ def test_merge_takes_rows_by_batch_size_with_the_later_run_winning():
 
 def test_presets_of_one_size_stay_separate_rows_with_a_ratio_to_the_first():
     legacy = dict(_row(16384, 8.0, 8.0, 10.0), physics_preset="legacy-10-iterations", netaif_control_steps_per_s=4.0)
-    fast = dict(_row(16384, 24.0, 24.0, 30.0), physics_preset="fast", netaif_control_steps_per_s=12.0)
+    fast = dict(_row(16384, 24.0, 24.0, 30.0), physics_preset="newton-6", netaif_control_steps_per_s=12.0)
     merged = bench.merge([_report("H200", [legacy, fast], "a"),
                           _report("H200", [dict(fast, netaif_control_steps_per_s=13.0)], "b")])
-    assert [(r["envs"], r["physics_preset"]) for r in merged["loop"]] == [(16384, "legacy-10-iterations"), (16384, "fast")]
+    assert [(r["envs"], r["physics_preset"]) for r in merged["loop"]] == [(16384, "legacy-10-iterations"), (16384, "newton-6")]
     text = bench.render(merged)
     assert "| 16,384 | legacy-10-iterations | 2 x 100 | 4 | 1.00x |" in text
-    assert "| 16,384 | fast | 2 x 100 | 13 | 3.25x |" in text           # the later run of that preset won
+    assert "| 16,384 | newton-6 | 2 x 100 | 13 | 3.25x |" in text           # the later run of that preset won
 
 
 def test_merge_keeps_a_skip_when_no_run_measured_that_size():

@@ -295,7 +295,7 @@ def test_bad_config_fails_at_construction(make, field, rule):
     message = str(excinfo.value)
     assert f"'{field}'" in message and rule in message, message
     if rule == "allowed":  # choice errors list the allowed values
-        assert any(f"'{v}'" in message for v in ("turn", "square", "default", "fast", "elliptic")), message
+        assert any(f"'{v}'" in message for v in ("turn", "square", "default", "newton-8", "elliptic")), message
 
 
 def test_bad_env_config_fails_before_building_a_model(monkeypatch):

@@ -29,10 +29,15 @@ PHYSICS_PRESETS = {
     # cones with impratio 10, two 5 ms substeps per 10 ms control step.
     "legacy-10-iterations": {"sim_dt_s": 0.005, "solver_iterations": 10, "ls_iterations": 10,
                              "solver_tolerance": 1e-8, "cone": "elliptic", "impratio": 10.0},
-    "fast": {"sim_dt_s": 0.005, "solver_iterations": 4, "ls_iterations": 4,
-             "solver_tolerance": 1e-8, "cone": "elliptic", "impratio": 10.0},
+    # Fewer iterations, same contact model and time step (BENCHMARKS.md, "Physics presets"):
+    # at 4 or 5 Newton iterations NetAIF's moving triangle grasps slip off, at 3 a held circle
+    # creeps 23 deg in 10 s with no command.
+    "newton-8": {"sim_dt_s": 0.005, "solver_iterations": 8, "ls_iterations": 8,
+                 "solver_tolerance": 1e-8, "cone": "elliptic", "impratio": 10.0},
+    "newton-6": {"sim_dt_s": 0.005, "solver_iterations": 6, "ls_iterations": 6,
+                 "solver_tolerance": 1e-8, "cone": "elliptic", "impratio": 10.0},
 }
-DEFAULT_PHYSICS_PRESET = "fast"
+DEFAULT_PHYSICS_PRESET = "newton-8"
 PRESET_FIELDS: Tuple[str, ...] = ("sim_dt_s", "solver_iterations", "ls_iterations", "solver_tolerance", "cone",
                                   "impratio")
 
