@@ -51,7 +51,7 @@ PY
     ;;
   bench)
     python3 scripts/bench.py --sizes ${SIZES:-4096 16384 65536} --only loop --which ${WHICH:-bare netaif replay} \
-      --presets ${PRESETS:-legacy-10-iterations newton-6 newton-8} --repeats ${REPEATS:-2} \
+      --presets ${PRESETS:-legacy-10-iterations newton-8 newton-6} --repeats ${REPEATS:-2} --iterations ${ITERATIONS:-100} \
       --time-budget-s "${BUDGET_S:-500}" --out "$OUT/bench.json" \
       --markdown "$OUT/bench.md" --plots "$OUT" | grep -v Warn | tail -8 ;;
   table4)
