@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import envs
-from conftest import (BLOCK_CASES, N_ENVS, NAN_ENV, NAN_STEP, SHAPE_IDS, T_STEPS,
+from conftest import (BLOCK_CASES, N_ENVS, N_SHAPES, NAN_ENV, NAN_STEP, SHAPE_IDS, T_STEPS,
                       WRIST, WRIST_TURN_DEG, WRIST_TURN_STEPS, block, case_models)
 from envs.config_util import ConfigError
 from envs.valve import randomization, scene
