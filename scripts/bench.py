@@ -280,7 +280,7 @@ def main(argv=None) -> int:
     parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"],
                         choices=PROGRAMS,
                         help="programs of each loop row (scripts/bench_netaif.py's docstring says what each is)")
-    parser.add_argument("--presets", nargs="+", default=["legacy-10-iterations", DEFAULT_PHYSICS_PRESET],
+    parser.add_argument("--presets", nargs="+", default=list(dict.fromkeys([DEFAULT_PHYSICS_PRESET, *PHYSICS_PRESETS])),
                         choices=list(PHYSICS_PRESETS),
                         help="physics presets to time at each size, in one process (the first is the baseline "
                              "of the ratio column)")

@@ -25,20 +25,6 @@ def test_compat_shim_provides_device_put_replicated():
     assert compat.install() is False  # idempotent: already there now
 
 
-def test_pd_turns_every_grasped_valve_to_within_one_degree():
-    config = ValveConfig(shape="mixed")
-    env = envs.make("valve", config)
-    policy = pd.make_policy(env, pd.PDConfig(), ControlLawConfig())
-    result = evaluate.evaluate(config, policy, lambda key: jnp.zeros((), jnp.int32), n_envs=3,
-                               iterations=300, key=jax.random.PRNGKey(0), tolerance_deg=0.5, env=env)
-    errors = dict(zip((SHAPES[i] for i in result["shape_id"]), result["final_error_deg"]))
-    assert errors["square"] < 1.0, errors
-    assert max(errors.values()) < 1.0, errors
-    assert not result["failed"].any()
-    summary = evaluate.summary(result, config.target_deg)
-    assert summary["accuracy_pct"] > 97.0 and set(summary["per_shape"]) == set(SHAPES)
-
-
 def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness(tmp_path, capsys):
     """`netaif baseline ppo` on a tiny batch: brax's real trainer, the policy checkpoint,
     the shared harness under the training case and two others, and the FLOP estimate; then

@@ -414,7 +414,9 @@ def test_physics_presets_resolve_record_and_switch():
     assert (model.opt.iterations, model.opt.ls_iterations, model.opt.timestep) == (10, 10, 0.005)
     # Moving to another named preset re-resolves every field it sets; "custom" starts from the
     # current numbers, so one field can change.
-    assert legacy.replace(**{"scene.physics_preset": DEFAULT_PHYSICS_PRESET}) == ValveConfig()
+    newton8 = ValveConfig().replace(**{"scene.physics_preset": "newton-8"})
+    assert (newton8.scene.solver_iterations, newton8.scene.ls_iterations) == (8, 8)
+    assert newton8.replace(**{"scene.physics_preset": DEFAULT_PHYSICS_PRESET}) == ValveConfig()
     custom = legacy.replace(**{"scene.physics_preset": "custom", "scene.solver_iterations": 6})
     assert (custom.scene.solver_iterations, custom.scene.ls_iterations) == (6, 10)
     assert scene.build_model(custom).opt.iterations == 6

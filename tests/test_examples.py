@@ -23,3 +23,11 @@ def test_example_runs(script, extra, expect, tmp_path):
                          timeout=900)
     assert out.returncode == 0, out.stderr[-3000:]
     assert expect in out.stdout, out.stdout[-2000:]
+    if script == "train_baseline.py":
+        # The PD floor through the shared harness (one env per shape, 300 iterations): every
+        # grasped valve within 1 deg. This is that check; it shares the example's program.
+        import json
+        summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+        errors = {shape: block["final_error_deg"]["max"] for shape, block in summary["per_shape"].items()}
+        assert set(errors) == {"square", "triangle", "circle"} and max(errors.values()) < 1.0, errors
+        assert summary["failed_fraction"] == 0.0 and summary["accuracy_pct"] > 97.0, summary["accuracy_pct"]

@@ -29,7 +29,8 @@ PHYSICS_PRESETS = {
     # cones with impratio 10, two 5 ms substeps per 10 ms control step.
     "legacy-10-iterations": {"sim_dt_s": 0.005, "solver_iterations": 10, "ls_iterations": 10,
                              "solver_tolerance": 1e-8, "cone": "elliptic", "impratio": 10.0},
-    # Fewer iterations, same contact model and time step (BENCHMARKS.md, "Physics presets"):
+    # Opt-in, faster: fewer iterations, same contact model and time step (BENCHMARKS.md,
+    # "Physics presets"):
     # at 4 or 5 Newton iterations NetAIF's moving triangle grasps slip off, at 3 a held circle
     # creeps 23 deg in 10 s with no command.
     "newton-8": {"sim_dt_s": 0.005, "solver_iterations": 8, "ls_iterations": 8,
@@ -37,7 +38,10 @@ PHYSICS_PRESETS = {
     "newton-6": {"sim_dt_s": 0.005, "solver_iterations": 6, "ls_iterations": 6,
                  "solver_tolerance": 1e-8, "cone": "elliptic", "impratio": 10.0},
 }
-DEFAULT_PHYSICS_PRESET = "newton-8"
+# The default stays the legacy setting: newton-8 holds every honesty test on the CPU but
+# changes the sim-to-sim result (tests/test_deploy.py: the exported controller, converged in
+# MJX, ends 3.6-7.8 deg off in native MuJoCo), and no GPU run at scale has compared them yet.
+DEFAULT_PHYSICS_PRESET = "legacy-10-iterations"
 PRESET_FIELDS: Tuple[str, ...] = ("sim_dt_s", "solver_iterations", "ls_iterations", "solver_tolerance", "cone",
                                   "impratio")
 

@@ -21,7 +21,7 @@ TINY.update({"unroll_length": 5, "batch_size": 8, "num_minibatches": 2, "num_upd
             if args.method == "ppo" else {"min_replay_size": 256, "batch_size": 32, "grad_updates_per_step": 1})
 summary = train(args.method, shape="all", timesteps=2_000 if args.tiny else 8_000_000,
                 envs=8 if args.tiny else 4096, eval_envs=3 if args.tiny else 768,
-                eval_iterations=40 if args.tiny else 2000, out=args.out,
+                eval_iterations=300 if args.tiny else 2000, out=args.out,
                 overrides=TINY if args.tiny and args.method != "pd" else None)
 print(f"{args.method}: median final error {summary['final_error_deg']['median']:.3f} deg, "
       f"accuracy {summary['accuracy_pct']:.1f}%, converged {100 * summary['converged_fraction']:.0f}%, "
