@@ -517,11 +517,11 @@ def test_default_physics_holds_every_valve_within_half_a_degree_for_1000_steps()
     at all (a circle drifts 23 deg in 10 s at 3 Newton iterations, measured). The default
     physics preset must keep that solver error below what the task resolves.
 
-    In the `slow` set because the hold is marginal in float rounding, which is itself a finding:
-    in a process where an earlier test file had turned on exact CPU arithmetic (no FMA,
-    runtime.EXACT_CPU_FLAGS), the legacy preset's held circle drifted 14.7 deg, and with exact
-    arithmetic from the start the held triangle lost its grasp within 100 steps, under legacy
-    and newton-8 alike (2026-12-15). With the default arithmetic it holds to 0.05 deg."""
+    In the `slow` set because the hold is marginal in float rounding, which is itself a finding
+    (2026-12-15): run alone it holds to 0.05 deg under legacy and newton-8, but in one full
+    fresh-venv suite run it failed under legacy (the circle drifted 14.7 deg; cause not found),
+    and with exact CPU arithmetic (NETAIF_JAX_EXACT=1, no FMA) the held triangle loses its grasp
+    within 100 steps under both presets."""
     drift, grip = _held_drift()
     assert (drift < DRIFT_BOUND_DEG).all(), dict(zip(SHAPES, drift))
     assert (grip < 0.005).all(), dict(zip(SHAPES, grip))   # and the grasp is still on the handle
