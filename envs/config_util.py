@@ -70,9 +70,10 @@ def from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
     kwargs = {}
     # A config written before its class had a preset field names the preset's numbers itself:
     # it was made under the one setting there was (e.g. SceneConfig's "legacy-10-iterations").
+    preset = getattr(cls, "_preset_field", None)
     legacy = getattr(cls, "_preset_before_presets", None)
-    if legacy and "physics_preset" not in data and set(getattr(cls, "_preset_fields", ())) & set(data):
-        kwargs["physics_preset"] = legacy
+    if preset and legacy and preset not in data and set(cls._preset_fields) & set(data):
+        kwargs[preset] = legacy
     for name, value in data.items():
         hint = hints[name]
         sub_path = f"{path + '.' if path else ''}{name}"
@@ -110,7 +111,8 @@ def replace(config: T, **changes: Any) -> T:
     # A config whose fields a preset resolves (SceneConfig.physics_preset) re-resolves them when
     # it moves to another named preset, unless this call sets them too: the old preset's numbers
     # don't carry over. Moving to "custom" keeps them, as the starting point to edit.
-    if flat.get("physics_preset", "custom") != "custom" and hasattr(config, "_preset_fields"):
+    preset = getattr(config, "_preset_field", None)
+    if preset and flat.get(preset, "custom") != "custom":
         for name in config._preset_fields:
             flat.setdefault(name, None)
     return dataclasses.replace(config, **flat)

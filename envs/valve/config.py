@@ -70,7 +70,9 @@ class SceneConfig:
     cone: Optional[str] = None
     impratio: Optional[float] = None
 
-    # replace(physics_preset=...) re-resolves these unless the same call sets them.
+    # replace(physics_preset=...) re-resolves these unless the same call sets them
+    # (envs/config_util.py reads the three class attributes below).
+    _preset_field = "physics_preset"
     _preset_fields = PRESET_FIELDS
     # A scene dict with solver numbers but no preset was written before presets (2026-12-15):
     # it loads as the setting it ran under.
