@@ -20,6 +20,10 @@ DIRECTIONS: Tuple[str, ...] = ("clockwise", "counterclockwise")
 CONES: Tuple[str, ...] = ("elliptic", "pyramidal")
 REWARDS: Tuple[str, ...] = ("dense", "shaped", "sparse")
 FILTERS: Tuple[str, ...] = ("none", "kalman", "kalman+lowpass")  # paper Table 6 cases A, B, C
+# Physics implementation behind the env (envs/valve/physics.py): MJX's JAX pipeline, the
+# native MuJoCo C engine (through mujoco.rollout), or "auto": MJX on an accelerator, native
+# MuJoCo on a CPU. Runs record the resolved name.
+BACKENDS: Tuple[str, ...] = ("auto", "mjx", "mujoco")
 
 
 # Named solver and time-step settings of the MJX scene. Never edit one: a preset is what
@@ -205,6 +209,7 @@ class ShapingConfig:
 class ValveConfig:
     """The valve-turning environment: task, goal, shapes, randomization case and disturbances."""
 
+    backend: str = "auto"                  # "mjx", "mujoco" (native C engine) or "auto" (see BACKENDS)
     task: str = "turn"                     # "turn": starts grasped (paper's simplified task); "full": reach, grasp, turn
     shape: str = "square"                  # one of SHAPES, or "mixed" to cycle all three across the batch
     target_deg: float = 45.0               # magnitude of the goal rotation
@@ -226,6 +231,7 @@ class ValveConfig:
     shaping: ShapingConfig = dataclasses.field(default_factory=ShapingConfig)   # read when reward="shaped"
 
     def __post_init__(self):
+        check_choice("backend", self.backend, BACKENDS)
         check_choice("task", self.task, TASKS)
         check_choice("shape", self.shape, SHAPE_CHOICES)
         check_range("target_deg", self.target_deg, 0.0, 180.0, low_inclusive=False)

@@ -1,4 +1,8 @@
-"""The valve-turning environment on MJX: `reset(rng) -> State` and `step(state, action) -> State`.
+"""The valve-turning environment: `reset(rng) -> State` and `step(state, action) -> State`.
+
+One env on two physics backends (`config.backend`: MJX, or native MuJoCo through
+mujoco.rollout; envs/valve/physics.py is the seam). Everything but the physics step and
+what is read from it (frames, the grip-site Jacobian) is this one implementation.
 
 It subclasses brax's `Env` and uses brax's `State`, so `brax.training` can train on it
 directly (brax swaps `env.sys` per environment for domain randomization). Everything
@@ -22,10 +26,10 @@ from typing import Optional, Tuple
 import jax
 import jax.numpy as jnp
 
-from envs.mjx_import import mjx  # first: quiets mjx's warp message before brax imports mjx
+from envs.mjx_import import mjx  # noqa: F401  first: quiets mjx's warp message before brax imports mjx
 from brax.envs.base import Env, State  # noqa: E402
 
-from envs.valve import filters, perturbation, randomization, scene
+from envs.valve import filters, perturbation, physics, randomization, scene
 from envs.valve.config import SHAPES, ValveConfig, default_config
 
 # Flat observation layout: (name, size). Angles in rad, positions in m, in the arm base frame.
@@ -80,8 +84,10 @@ class ValveEnv(Env):
         config = config or default_config()
         if overrides:
             config = config.replace(**overrides)
+        # "auto" becomes the backend this machine runs, so env.config says what ran.
+        config = config.replace(backend=physics.resolve_backend(config.backend))
         self.config = config
-        self.mj_model = scene.build_model(config)
+        self.mj_model = scene.build_model(config, native=config.backend == "mujoco")
         self.index = scene.ids(self.mj_model)
         self._handle_z = self.mj_model.geom_pos[self.index["handle_geoms"], 2].copy()
         # The default model has only this config's handle in reach; "mixed" starts on the
@@ -89,9 +95,8 @@ class ValveEnv(Env):
         shape = SHAPES.index(config.shape) if config.shape in SHAPES else 0
         for i, geom in enumerate(self.index["handle_geoms"]):
             self.mj_model.geom_pos[geom, 2] = self._handle_z[i] + (i != shape) * scene.PARK_OFFSET_M
-        # On this process's first device: under jax.distributed, jax.devices()[0] (put_model's
-        # default) belongs to process 0. brax's randomization wrapper swaps this per env.
-        self.sys = mjx.put_model(self.mj_model, device=jax.local_devices()[0])
+        self.physics = physics.make(config, self.mj_model, self.index)
+        self.sys = self.physics.sys
         self.grasp_qpos = scene.grasp_qpos(config)
         self.home_qpos = scene.home_qpos()
         self._ctrl_low = jnp.asarray(self.mj_model.actuator_ctrlrange[:, 0])
@@ -108,7 +113,8 @@ class ValveEnv(Env):
 
     @property
     def backend(self) -> str:
-        return "mjx"
+        """The physics backend that runs: "mjx" or "mujoco" (config.backend, resolved)."""
+        return self.physics.name
 
     @property
     def dt(self) -> float:
@@ -154,16 +160,9 @@ class ValveEnv(Env):
             finger_ctrl = cfg.scene.finger_open_m
         qpos = qpos.at[ix["arm_qpos"]].set(arm_q).at[ix["finger_qpos"]].set(finger_q)
         ctrl = ctrl.at[ix["arm_actuators"]].set(arm_q).at[ix["finger_actuators"]].set(finger_ctrl)
-        data = mjx.make_data(model)
-        data = data.replace(qpos=qpos, ctrl=ctrl,
-                            mocap_pos=jnp.asarray(self.mj_model.body_pos[None, self._valve_base_body()]),
-                            mocap_quat=jnp.asarray(self.mj_model.body_quat[None, self._valve_base_body()]))
-        # Positions only (kinematics, then com_pos for the Jacobian's cdof and subtree_com):
-        # everything the first observation and control-law error read. mjx.step recomputes
-        # the rest from qpos/qvel/ctrl, so the trajectory is bit-identical to a full
-        # mjx.forward here, and every program that resets compiles without a second copy
-        # of the contact solver (the reset's compile drops from ~35 s to ~8 s on 2 CPU cores).
-        data = mjx.com_pos(model, mjx.kinematics(model, data))
+        base = self._valve_base_body()
+        data = self.physics.make_data(model, qpos, ctrl, jnp.asarray(self.mj_model.body_pos[None, base]),
+                                      jnp.asarray(self.mj_model.body_quat[None, base]))
         rng, obs_key = jax.random.split(rng)
         info = {
             "rng": rng,
@@ -209,7 +208,7 @@ class ValveEnv(Env):
                 mocap_quat=perturbation.tilt_quat(tilt_rad)[None])
             info["motion"] = motion
 
-        data = jax.lax.fori_loop(0, cfg.scene.n_substeps, lambda _, d: mjx.step(model, d), data)
+        data = self.physics.step(model, data)
 
         qvel_ok = jnp.all(jnp.abs(data.qvel) < cfg.max_joint_speed_rad_s)
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
@@ -253,32 +252,8 @@ class ValveEnv(Env):
         return state.replace(obs=self._observation(data, info), info=info)
 
     def grip_jacobian(self, model, data) -> jax.Array:
-        """Jacobian [6, 6] of the grip site (rows: linear m, angular rad; columns: arm joints).
-
-        mjx.jac's formula on the arm's dofs. Every arm joint is an ancestor of the gripper
-        (checked once, below), so mjx.jac's dof mask, a scan over the body tree each call,
-        is all ones there and is skipped: the same numbers, without the scan.
-        """
-        if not hasattr(self, "_grip_jacobian_root"):
-            self._grip_jacobian_root = self._check_arm_chain()
-        cdof = data.cdof[self.index["arm_qvel"]]                                   # [6, 6]
-        offset = data.site_xpos[self.index["grip_site"]] - data.subtree_com[self._grip_jacobian_root]
-        jac_pos = jax.vmap(lambda a: a[3:] + jnp.cross(a[:3], offset))(cdof)       # [6, 3]
-        return jnp.concatenate([jac_pos.T, cdof[:, :3].T], axis=0)
-
-    def _check_arm_chain(self) -> int:
-        """The gripper's root body, after checking each arm dof's body is its ancestor."""
-        import mujoco
-        m = self.mj_model
-        gripper = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper")
-        ancestors, body = set(), gripper
-        while body > 0:
-            ancestors.add(body)
-            body = int(m.body_parentid[body])
-        for dof in self.index["arm_qvel"]:
-            if int(m.dof_bodyid[dof]) not in ancestors:
-                raise ValueError(f"arm dof {dof} does not move the gripper: grip_jacobian needs mjx.jac's mask")
-        return int(m.body_rootid[gripper])
+        """Jacobian [6, 6] of the grip site (rows: linear m, angular rad; columns: arm joints)."""
+        return self.physics.grip_jacobian(data)
 
     # ----- pieces -------------------------------------------------------------------------
     def _valve_base_body(self) -> int:
@@ -311,20 +286,20 @@ class ValveEnv(Env):
     def _measure(self, data, obs_key, target_angle_rad, disturbance=None) -> dict:
         """True and observed task quantities for one environment (what info carries)."""
         ix = self.index
+        frames = self.physics.frames(data)
         valve_angle = data.qpos[ix["valve_qpos"]]
-        handle_pos = data.site_xpos[ix["handle_site"]]
-        valve_axis = data.xmat[ix["valve_body"]][:, 2]
+        handle_pos = frames.handle_pos_m
+        valve_axis = frames.valve_axis
         obs_pos, obs_angle, obs_axis = perturbation.observe(
             obs_key, handle_pos, valve_angle, valve_axis,
             self.config.disturbance if disturbance is None else disturbance)
-        grip_mat = data.site_xmat[ix["grip_site"]]
         return {
             "valve_angle_rad": valve_angle,
             "angle_error_deg": jnp.degrees(target_angle_rad - valve_angle),
             "handle_pos_m": handle_pos,
             "valve_axis": valve_axis,
-            "grip_pos_m": data.site_xpos[ix["grip_site"]],
-            "grip_mat": grip_mat,
+            "grip_pos_m": frames.grip_pos_m,
+            "grip_mat": frames.grip_mat,
             "finger_qpos_m": data.qpos[ix["finger_qpos"]],
             "observed_handle_pos_m": obs_pos,
             "observed_valve_angle_rad": obs_angle,

@@ -64,8 +64,30 @@ def _triangle_vertices(half_width: float, half_height: float) -> np.ndarray:
     return np.array([(x, y, z) for z in (-half_height, half_height) for (x, y) in corners])
 
 
-def build_mjcf(config: ValveConfig) -> str:
-    """MJCF text of the whole scene for `config` (its scene and physics defaults)."""
+# What the native MuJoCo backend reads back from C after each step (envs/valve/physics.py):
+# frame sensors, (name, MJCF sensor type, objtype, object, size). MJX reads the same
+# quantities straight from mjx.Data, so its model has no sensors. The arm joints sit at
+# their link frames' origins about the link z axis, so each link's frame gives the joint's
+# anchor and axis, which is all the grip-site Jacobian needs (a hinge's column is
+# [axis x (site - anchor); axis]).
+NATIVE_SENSORS: Tuple[Tuple[str, str, str, str, int], ...] = (
+    ("grip_pos_m", "framepos", "site", GRIP_SITE, 3),
+    ("grip_xaxis", "framexaxis", "site", GRIP_SITE, 3),
+    ("grip_yaxis", "frameyaxis", "site", GRIP_SITE, 3),
+    ("grip_zaxis", "framezaxis", "site", GRIP_SITE, 3),
+    ("handle_pos_m", "framepos", "site", HANDLE_SITE, 3),
+    ("valve_axis", "framezaxis", "xbody", "valve", 3),
+) + tuple((f"joint{i + 1}_anchor_m", "framepos", "xbody", f"link{i + 1}", 3) for i in range(len(ARM_JOINTS))) \
+  + tuple((f"joint{i + 1}_axis", "framezaxis", "xbody", f"link{i + 1}", 3) for i in range(len(ARM_JOINTS)))
+
+
+def build_mjcf(config: ValveConfig, native: bool = False) -> str:
+    """MJCF text of the whole scene for `config` (its scene and physics defaults).
+
+    native: for the native MuJoCo backend, add NATIVE_SENSORS and turn off MuJoCo's
+    automatic reset on a numerical blow-up (MJX has none; the env itself detects a blow-up
+    and freezes that env, on both backends). Neither changes the physics.
+    """
     s: SceneConfig = config.scene
     p = config.physics
     hw, hh = s.handle_half_width_m, s.handle_half_height_m
@@ -126,7 +148,7 @@ def build_mjcf(config: ValveConfig) -> str:
   <option timestep="{s.sim_dt_s}" integrator="implicitfast" cone="{s.cone}" impratio="{s.impratio}"
           iterations="{s.solver_iterations}" ls_iterations="{s.ls_iterations}" tolerance="{s.solver_tolerance}"
           jacobian="dense">
-    <flag eulerdamp="disable"/>
+    <flag eulerdamp="disable"{' autoreset="disable"' if native else ''}/>
   </option>
   <asset>
     <mesh name="triangle_prism" vertex="{tri}"/>
@@ -168,9 +190,15 @@ def build_mjcf(config: ValveConfig) -> str:
   </worldbody>
   <actuator>
 {actuators}
-  </actuator>
+  </actuator>{_native_sensor_xml() if native else ""}
 </mujoco>
 """
+
+
+def _native_sensor_xml() -> str:
+    lines = "".join(f'\n    <{kind} name="{name}" objtype="{objtype}" objname="{obj}"/>'
+                    for name, kind, objtype, obj, _ in NATIVE_SENSORS)
+    return f"\n  <sensor>{lines}\n  </sensor>"
 
 
 def _compile(mjcf: str):
@@ -178,9 +206,9 @@ def _compile(mjcf: str):
     return mujoco.MjModel.from_xml_string(mjcf)
 
 
-def build_model(config: ValveConfig):
+def build_model(config: ValveConfig, native: bool = False):
     """A fresh native mujoco.MjModel of the scene (compiling takes about a millisecond)."""
-    return _compile(build_mjcf(config))
+    return _compile(build_mjcf(config, native))
 
 
 def ids(model) -> Dict[str, object]:
