@@ -60,13 +60,13 @@ class BatchStepper:
         self.control_spec = int(sum(int(getattr(mujoco.mjtState, n)) for n in _CONTROL_SPEC_NAMES))
         self.nstate = mujoco.mj_stateSize(model, self.state_spec)
         self.ncontrol = mujoco.mj_stateSize(model, self.control_spec)
-        self.nthread = nthread or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+        self.nthread = nthread or int(os.environ.get("NETAIF_NATIVE_THREADS", 0)) or max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                                       else (os.cpu_count() or 1))
         self._pool = None
         self._datas = None
         self._lock = threading.Lock()
         self._models: "OrderedDict[bytes, object]" = OrderedDict()
-        self._last_batch: Dict[int, Tuple[np.ndarray, list]] = {}  # B -> (packed values, models)
+        self._last_batch: Dict[int, Tuple[dict, list]] = {}  # B -> (field values, models)
         self.calls = 0
 
     # ----- layout ------------------------------------------------------------------------
@@ -112,13 +112,14 @@ class BatchStepper:
 
     def models(self, fields: Dict[str, np.ndarray]) -> list:
         """One MjModel per env [B] for the per-env field values (cached: models are rebuilt
-        only for value sets not seen before, and the list is reused while the batch repeats)."""
+        only for value sets not seen before, and the list is reused while the batch repeats,
+        which inside a rollout is every call: comparing costs ~1 ms at 3,072 envs)."""
         batch = next(iter(fields.values())).shape[0] if fields else 1
+        last = self._last_batch.get(batch)
+        if last is not None and all(np.array_equal(last[0][name], fields[name]) for name in self.varied_fields):
+            return last[1]
         packed = np.concatenate([np.asarray(fields[name], np.float64).reshape(batch, -1)
                                  for name in self.varied_fields], axis=1) if fields else np.zeros((batch, 0))
-        last = self._last_batch.get(batch)
-        if last is not None and np.array_equal(last[0], packed):
-            return last[1]
         unique, inverse = np.unique(packed, axis=0, return_inverse=True)
         sizes = [int(np.prod(self.field_shapes[name])) for name in self.varied_fields]
         offsets = np.cumsum([0] + sizes)
@@ -128,7 +129,7 @@ class BatchStepper:
                       for i, name in enumerate(self.varied_fields)}
             distinct.append(self._model_for(row.tobytes(), values))
         models = [distinct[i] for i in np.asarray(inverse).reshape(-1)]
-        self._last_batch[batch] = (packed, models)
+        self._last_batch[batch] = ({name: np.array(fields[name]) for name in self.varied_fields}, models)
         return models
 
     def rollout(self, fields: Dict[str, np.ndarray], state: np.ndarray, warmstart: np.ndarray,
