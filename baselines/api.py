@@ -22,7 +22,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
           timesteps: int = 2_000_000, envs: int = 256, episode_length: int = 0, eval_envs: int = 12,
           eval_iterations: int = 1000, eval_cases: Sequence[str] = (), eval_deviation: Optional[float] = None,
           tolerance_deg: float = 0.5, seed: int = 0, overrides: Optional[Dict] = None, out: str = "runs/baseline",
-          progress_log: bool = True, reward: str = "dense") -> dict:
+          progress_log: bool = True, reward: str = "dense", backend: str = "auto") -> dict:
     """Trains `method` (ppo, sac, sac-noise, sac-her, sac-her-noise; pd needs no training) on the
     valve env, checkpoints the policy, evaluates it, writes OUT/summary.json and returns it.
 
@@ -30,6 +30,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     under these randomization cases at eval_deviation (default: the training deviation);
     episode_length: RL training episodes in control steps (0: eval_iterations, the judged horizon);
     reward: the env's training reward, "dense", "shaped" or "sparse" (envs/valve/config.py).
+    backend: the physics, "mujoco", "mjx" or "auto" (recorded resolved in the summary's env config).
     The evaluation does not read the reward: every method is judged on the final angle error.
     """
     eval_cases = list(eval_cases)
@@ -43,7 +44,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     for eval_case in eval_cases:
         check_choice("eval_cases", eval_case, CASES)
     env_config = ValveConfig(task=task, shape="mixed" if shape == "all" else shape,
-                             case=case, deviation=deviation, reward=reward)
+                             case=case, deviation=deviation, reward=reward, backend=backend)
     from netaif_jax import runtime
     runtime.configure()
     import jax
@@ -51,6 +52,8 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     import envs as env_registry  # not `envs`: that is the training env count here
     from baselines import evaluate
     from netaif_jax.config import ControlLawConfig
+    from envs.valve.physics import resolve_backend
+    env_config = env_config.replace(backend=resolve_backend(env_config.backend))
 
     plan = None
     if method != "pd":
@@ -126,6 +129,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
                "model_bytes": model_bytes,
                "training_wall_s": wall_train,
                "device": jax.devices()[0].device_kind,
+               "backend": env_config.backend,
                "evaluated": False}
     _write_summary(out, summary)  # the trained policy is usable even if evaluation is cut short
 

@@ -21,7 +21,7 @@ def cmd_baseline(args) -> int:
                     timesteps=args.timesteps, envs=args.envs, episode_length=args.episode_length,
                     eval_envs=args.eval_envs, eval_iterations=args.eval_iterations, eval_cases=args.eval_cases,
                     eval_deviation=args.eval_deviation, tolerance_deg=args.tolerance_deg, seed=args.seed,
-                    overrides=overrides, out=args.out, reward=args.reward)
+                    overrides=overrides, out=args.out, reward=args.reward, backend=args.backend)
     from netaif_jax.cli_run import format_rows
     print(format_rows(summary))
     for case, block in summary["per_case"].items():
@@ -48,6 +48,8 @@ def add_commands(sub) -> None:
     p.add_argument("method", help=", ".join(METHODS))
     p.add_argument("--shape", default="mixed")
     p.add_argument("--task", default="turn")
+    from netaif_jax.cli_run import BACKEND_HELP
+    p.add_argument("--backend", default="auto", help=BACKEND_HELP)
     p.add_argument("--case", default="default")
     p.add_argument("--deviation", type=float, default=0.0)
     p.add_argument("--timesteps", type=int, default=2_000_000)

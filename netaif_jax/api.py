@@ -52,7 +52,16 @@ def resolve_config(config=None, **overrides):
     else:
         with open(config) as f:
             base = RunConfig.from_dict(json.load(f))
-    return base.replace(**overrides) if overrides else base
+    config = base.replace(**overrides) if overrides else base
+    return resolve_backend(config)
+
+
+def resolve_backend(run_config):
+    """run_config with env.backend "auto" replaced by the backend this machine runs (so
+    config.json says which physics ran); a backend this machine cannot run fails here."""
+    from envs.valve.physics import resolve_backend as resolve
+    backend = resolve(run_config.env.backend)
+    return run_config if backend == run_config.env.backend else run_config.replace(**{"env.backend": backend})
 
 
 def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None, progress: bool = True,
@@ -119,7 +128,7 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
                                 start=start, on_chunk=on_chunk)
     bar.close()
 
-    summary = {"config": run_config.to_dict(), "method": "netaif"}
+    summary = {"config": run_config.to_dict(), "method": "netaif", "backend": experiment.env.backend}
     summary.update(metrics.summarize_by_shape(result, run_config.env.target_deg))
     summary["network"] = experiment.topology.counts()
     summary["flops"] = {
@@ -143,6 +152,7 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
     summary["jax_version"] = jax.__version__
     per_env = pd.DataFrame({
         "env": np.arange(run_config.envs),
+        "backend": experiment.env.backend,
         "shape": [SHAPES[i] for i in result["shape_id"]],
         "final_error_deg": result["final_error_deg"],
         "converged": result["converged"],

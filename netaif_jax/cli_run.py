@@ -7,6 +7,10 @@ import os
 import sys
 
 
+BACKEND_HELP = ("physics: mujoco (native C engine, the CPU default), mjx (the GPU default) or auto; "
+                "recorded resolved in config.json and summary.json")
+
+
 def _parse_value(text: str):
     try:
         return json.loads(text)
@@ -23,7 +27,7 @@ def run_config_from_args(args):
             base = RunConfig.from_dict(json.load(f))
     shape = "mixed" if args.shape == "all" else args.shape
     changes = {}
-    for flag, field in (("task", "env.task"), ("case", "env.case"), ("deviation", "env.deviation"),
+    for flag, field in (("backend", "env.backend"), ("task", "env.task"), ("case", "env.case"), ("deviation", "env.deviation"),
                         ("target_deg", "env.target_deg"), ("envs", "envs"), ("iterations", "iterations"),
                         ("seed", "seed"), ("chunk", "chunk"), ("devices", "devices")):
         value = getattr(args, flag)
@@ -107,6 +111,7 @@ def add_commands(sub) -> None:
     run = sub.add_parser("run", help="run a batch of NetAIF networks on the valve env")
     run.add_argument("--shape", default=None, help="square, triangle, circle, mixed or all (= mixed)")
     run.add_argument("--task", default=None, help="turn or full")
+    run.add_argument("--backend", default=None, help=BACKEND_HELP)
     run.add_argument("--envs", type=int, default=None)
     run.add_argument("--iterations", type=int, default=None)
     run.add_argument("--seed", type=int, default=None)

@@ -583,7 +583,7 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
         "netaif_env_iterations": netaif.env_iterations, "netaif_run_s": netaif.run_s,
         "netaif_compile_s": netaif.compile_s, "wall_s": sum(p["wall_s"] for p in processes),
         "processes": processes,
-        "device": device, "run_config": netaif.run, "videos": videos,
+        "device": device, "backend": base.env.backend, "run_config": netaif.run, "videos": videos,
         "baselines": {name: m.get("summary", {}) for name, m in methods.items()},
     }
 
@@ -661,6 +661,10 @@ def cmd_reproduce(args) -> int:
     if args.netaif_config:
         with open(args.netaif_config) as f:
             base = RunConfig.from_json(f.read())
+    if args.backend is not None:
+        base = base.replace(**{"env.backend": args.backend})
+    from netaif_jax.api import resolve_backend
+    base = resolve_backend(base)  # the report names the physics that ran, and the resume hash holds it
     for run_dir in args.baselines or []:
         if not os.path.exists(os.path.join(run_dir, "summary.json")):
             raise ConfigError(f"config field 'baselines' = {run_dir!r} is not allowed: needs a folder written by "
@@ -688,6 +692,8 @@ def cmd_reproduce(args) -> int:
 def add_commands(sub) -> None:
     p = sub.add_parser("reproduce", help="every table and figure of the paper, measured beside the paper's")
     p.add_argument("--out", required=True, help="folder for REPORT.md, PNGs, results.parquet, config.json")
+    from netaif_jax.cli_run import BACKEND_HELP
+    p.add_argument("--backend", default=None, help=BACKEND_HELP + " (default: the --netaif-config's, else auto)")
     p.add_argument("--quick", action="store_true", help="CPU-sized (2 cores, under 30 minutes); the report says so")
     p.add_argument("--size", choices=SIZES, default=None, help="preset (default full; --quick = quick)")
     p.add_argument("--netaif-config", dest="netaif_config", default=None,

@@ -73,16 +73,16 @@ def stage_rows(result, rows, default_target_deg, default_direction):
 
 
 def markdown(stages) -> str:
-    lines = ["| config | target | case | shape | envs | converged | mean err | p95 err | accuracy | iters (median) "
+    lines = ["| config | backend | target | case | shape | envs | converged | mean err | p95 err | accuracy | iters (median) "
              "| grasp lost | spun | stalled | still conv. | nan |",
-             "| --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "| --- | --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for stage in stages:
         for r in stage["rows"]:
             f = r["failure_classes"]
             case = r["case"] if r["case"] == "default" else f"{r['case']} {r['deviation']:g}"
             it = "-" if r["iterations_median"] is None else f"{r['iterations_median']:.0f}"
             lines.append(
-                f"| {stage['label']} | {r['target_deg']:g}° {r['direction']} | {case} | {r['shape']} | {r['envs']} "
+                f"| {stage['label']} | {stage.get('backend', 'mjx')} | {r['target_deg']:g}° {r['direction']} | {case} | {r['shape']} | {r['envs']} "
                 f"| {100 * r['converged_fraction']:.1f}% | {r['mean_error_deg']:.3f}° | {r['p95_error_deg']:.3f}° "
                 f"| {r['accuracy_pct']:.2f}% | {it} | {100 * f['grasp_lost']:.1f}% | {100 * f['spun']:.1f}% "
                 f"| {100 * f['stalled']:.1f}% | {100 * f['still_converging']:.1f}% | {100 * f['nan']:.1f}% |")
@@ -101,6 +101,8 @@ def main() -> int:
                         help="envs per compiled batch (0: the largest stage in one batch)")
     parser.add_argument("--set", action="append", metavar="KEY=VALUE",
                         help="override a field of the config, e.g. --set env.scene.physics_preset=legacy-10-iterations")
+    parser.add_argument("--backend", default=None,
+                        help="physics: mujoco (native, the CPU default), mjx or auto; recorded in every stage file")
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
     stages = [parse_stage(s) for s in args.stage]  # bad cells fail here, before any compile
@@ -118,7 +120,10 @@ def main() -> int:
         if not sep:
             parser.error(f"--set takes KEY=VALUE, got {assignment!r}")
         changes[key] = _parse_value(value)
-    base = base.replace(**changes)   # a wrong field fails here, before any compile
+    if args.backend is not None:
+        changes["env.backend"] = args.backend
+    from netaif_jax.api import resolve_backend
+    base = resolve_backend(base.replace(**changes))   # a wrong field fails here, before any compile
     label = args.label or (os.path.splitext(os.path.basename(args.config))[0] if args.config else "defaults")
     os.makedirs(args.out, exist_ok=True)
     layouts = {name: reproduce.layout(cells, lambda cell: SHAPES, seeds) for name, cells, seeds in stages}
@@ -147,7 +152,7 @@ def main() -> int:
                  "first_seed": args.first_seed, "iterations": args.iterations,
                  "rows": stage_rows(result, rows, base.env.target_deg, base.env.direction),
                  "compile_s": grid.compile_s - compile_before, "wall_s": time.perf_counter() - start,
-                 "envs": len(rows), "device": jax.devices()[0].device_kind, "jax_version": jax.__version__,
+                 "envs": len(rows), "device": jax.devices()[0].device_kind, "backend": base.env.backend, "jax_version": jax.__version__,
                  "config": base.to_dict(), "command": " ".join(sys.argv)}
         with open(path + ".tmp", "w") as f:
             json.dump(stage, f, indent=1)

@@ -28,12 +28,14 @@ class SweepResult:
 def sweep(space: Union[str, Mapping[str, Any]], *, out: str, strategy: str = "grid", trials: int = 0,
           batch_trials: int = 64, seed: int = 0, eta: int = 3, rungs: int = 3, devices: int = 0,
           metric: Optional[str] = None, iterations_weight: Optional[float] = None,
-          bytes_weight: Optional[float] = None, resume: bool = False, progress: bool = True) -> SweepResult:
+          bytes_weight: Optional[float] = None, resume: bool = False, progress: bool = True,
+          backend: Optional[str] = None) -> SweepResult:
     """Runs (or, with resume, continues) a sweep; every trial is validated before compiling.
 
     space: a YAML/JSON file or the same mapping (sweeps/space.py's format; a mapping is
     written to OUT/space.json, so resume works alike). metric / iterations_weight /
-    bytes_weight override the space's objective.
+    bytes_weight override the space's objective. backend: the physics for every trial
+    ("mujoco", "mjx", "auto"; default: the space's base, else auto), stored resolved per row.
     """
     from sweeps import runner, space as space_lib
     if isinstance(space, Mapping):
@@ -45,6 +47,12 @@ def sweep(space: Union[str, Mapping[str, Any]], *, out: str, strategy: str = "gr
     else:
         path = space
     parsed = space_lib.load(path)
+    if backend is not None:
+        import dataclasses
+        from envs.config_util import check_choice
+        from envs.valve.config import BACKENDS
+        check_choice("backend", backend, BACKENDS)
+        parsed = dataclasses.replace(parsed, base={**parsed.base, "env.backend": backend})
     settings = runner.SweepSettings(space_path=path, strategy=strategy, trials=trials, batch_trials=batch_trials,
                                     seed=seed, eta=eta, rungs=rungs, devices=devices)
     overrides = {k: v for k, v in (("metric", metric), ("iterations_weight", iterations_weight),

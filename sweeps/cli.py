@@ -24,7 +24,8 @@ def cmd_sweep(args) -> int:
     result = api.sweep(args.space, out=args.out, strategy=args.strategy, trials=args.trials,
                        batch_trials=args.batch_trials, seed=args.seed, eta=args.eta, rungs=args.rungs,
                        devices=args.devices, metric=args.metric, iterations_weight=args.iterations_weight,
-                       bytes_weight=args.bytes_weight, resume=args.resume, progress=not args.quiet)
+                       bytes_weight=args.bytes_weight, resume=args.resume, progress=not args.quiet,
+                       backend=args.backend)
     summary = result.summary
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
@@ -43,6 +44,8 @@ def add_commands(sub) -> None:
     p = sub.add_parser("sweep", help="vectorized hyperparameter sweep over a YAML/JSON search space")
     p.add_argument("space", help="search space file (see sweeps/spaces/)")
     p.add_argument("--strategy", default="grid", help=", ".join(STRATEGIES))
+    from netaif_jax.cli_run import BACKEND_HELP
+    p.add_argument("--backend", default=None, help=BACKEND_HELP + " (default: the space's base, else auto)")
     p.add_argument("--trials", type=int, default=0, help="configurations to draw (random, optuna, halving)")
     p.add_argument("--batch-trials", dest="batch_trials", type=int, default=64,
                    help="trials (configuration x seed) per compiled batch")

@@ -26,6 +26,7 @@ import numpy as np
 
 from envs.config_util import ConfigError, check_choice, check_positive_int
 from envs.valve.config import SHAPES
+from netaif_jax.api import resolve_backend
 from netaif_jax.config import RunConfig
 from sweeps import space as space_lib
 from sweeps import strategies
@@ -119,6 +120,7 @@ def make_trials(configs: Sequence[Dict[str, Any]], seeds: Sequence[int], padded_
         except ConfigError as error:
             raise space_lib.SpaceError(f"{source}: configuration {overrides}: {error}") from None
         resolved = base.replace(**{"network.padded_hidden": max(padded_hidden, base.network.padded_hidden)})
+        resolved = resolve_backend(resolved)  # "auto" -> the physics that runs here, in every stored row
         config_id = hashlib.sha256(resolved.replace(seed=0).to_json().encode()).hexdigest()[:16]
         for seed in seeds:
             config = resolved.replace(seed=int(seed))

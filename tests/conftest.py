@@ -1,4 +1,5 @@
-"""Shared, session-scoped MJX fixtures for the valve environment tests (CPU, small batches).
+"""Shared, session-scoped fixtures for the valve environment tests (CPU, small batches), on
+both physics backends (MJX and native MuJoCo).
 
 An MJX rollout takes ~25-45 s to compile on a 2-core CPU, so the tests share very few
 compiled programs:
@@ -116,10 +117,15 @@ def case_models(env, case: str, deviation: float, shape_ids, seed: int = 0):
 
 
 # ----- the turn task -------------------------------------------------------------------------
-@pytest.fixture(scope="session")
-def turn_env():
+# The env's physics tests run on both backends: MJX (compiled, ~40 s) and native MuJoCo
+# (~3 s); each test that depends on this fixture runs once per backend.
+PHYSICS_BACKENDS = ("mjx", "mujoco")
+
+
+@pytest.fixture(scope="session", params=PHYSICS_BACKENDS)
+def turn_env(request):
     # A faster joint-target rate than the default, so a 45 deg wrist turn fits in 40 steps.
-    return envs.make("valve", shape="mixed", case="A", deviation=0.75, action_scale_rad=0.02)
+    return envs.make("valve", shape="mixed", case="A", deviation=0.75, action_scale_rad=0.02, backend=request.param)
 
 
 @pytest.fixture(scope="session")
@@ -174,9 +180,9 @@ def nan_run(turn_program, turn_batch):
 
 
 # ----- the full task (its own reset: arm at home, gripper open) --------------------------------
-@pytest.fixture(scope="session")
-def full_env():
-    return envs.make("valve", task="full", shape="mixed", action_scale_rad=0.02)
+@pytest.fixture(scope="session", params=PHYSICS_BACKENDS)
+def full_env(request):
+    return envs.make("valve", task="full", shape="mixed", action_scale_rad=0.02, backend=request.param)
 
 
 @pytest.fixture(scope="session")
