@@ -24,7 +24,8 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
 
     init_policy_state(key) -> per-env policy state (vmapped over [B] keys).
     Returns numpy per-env arrays: final_error_deg, converged, iterations_to_convergence,
-    failed, shape_id, plus wall_s (after compile) and compile_s.
+    failed, shape_id, final_grip_distance_m (grip site to handle), plus wall_s (after
+    compile) and compile_s.
     """
     env = env if env is not None else envs.make("valve", env_config)
     model_key, reset_key, policy_key = jax.random.split(key, 3)
@@ -75,6 +76,7 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
         "final_error_deg": final, "converged": converged,
         "iterations_to_convergence": np.where(converged, np.asarray(last_outside) + 1, -1),
         "failed": np.asarray(info["failed"]) > 0, "shape_id": np.asarray(info["shape_id"]),
+        "final_grip_distance_m": np.linalg.norm(np.asarray(info["grip_pos_m"]) - np.asarray(info["handle_pos_m"]), axis=-1),
         "wall_s": wall_s, "compile_s": compile_s,
     }
 

@@ -30,8 +30,9 @@ MAX_CACHED_MODELS = 32768  # ~34 KB each for the valve scene: ~1.1 GB at most
 
 def split64(x: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """float64 -> (hi, lo) float32 with hi + lo == x to ~1e-14 relative (JAX runs float32)."""
-    hi = x.astype(np.float32)
-    return hi, (x - hi).astype(np.float32)
+    with np.errstate(over="ignore", invalid="ignore"):  # a blown-up env: the env freezes it
+        hi = x.astype(np.float32)
+        return hi, (x - hi).astype(np.float32)
 
 
 def join64(hi: np.ndarray, lo: np.ndarray) -> np.ndarray:

@@ -33,10 +33,16 @@ def cmd_env_info(args) -> int:
     from netaif_jax import runtime
     runtime.configure()
     import envs
-    from envs.mjx_import import mjx
     env = envs.make("valve", config)
-    data = mjx.make_data(env.sys)
     import mujoco
+    if env.backend == "mjx":
+        from envs.mjx_import import mjx
+        n_contacts = int(mjx.make_data(env.sys)._impl.contact.dist.shape[0])  # candidates MJX computes each step
+    else:  # native MuJoCo keeps only the contacts its collision finds: count them at the reset pose
+        data = mujoco.MjData(env.mj_model)
+        data.qpos[env.index["arm_qpos"]] = env.grasp_qpos if config.task == "turn" else env.home_qpos
+        mujoco.mj_forward(env.mj_model, data)
+        n_contacts = int(data.ncon)
     actuators = [mujoco.mj_id2name(env.mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, i)
                  for i in range(env.mj_model.nu)]
     result = {
@@ -44,7 +50,8 @@ def cmd_env_info(args) -> int:
         "observation_size": env.observation_size, "action_size": env.action_size,
         "ctrl_dt_s": config.scene.ctrl_dt_s, "sim_dt_s": config.scene.sim_dt_s,
         "n_substeps": config.scene.n_substeps, "actuators": actuators,
-        "n_contacts": int(data._impl.contact.dist.shape[0]),  # candidate contacts MJX computes each step
+        "backend": env.backend,
+        "n_contacts": n_contacts,
         "n_dofs": int(env.mj_model.nv), "n_geoms": int(env.mj_model.ngeom),
         "target_angle_rad": config.target_angle_rad,
     }

@@ -38,6 +38,10 @@ def sweep(space: Union[str, Mapping[str, Any]], *, out: str, strategy: str = "gr
     ("mujoco", "mjx", "auto"; default: the space's base, else auto), stored resolved per row.
     """
     from sweeps import runner, space as space_lib
+    if backend is not None:  # before anything is written
+        from envs.config_util import check_choice
+        from envs.valve.config import BACKENDS
+        check_choice("backend", backend, BACKENDS)
     if isinstance(space, Mapping):
         space_lib.parse(space, "<space>")   # a bad mapping fails here, before anything is written
         os.makedirs(out, exist_ok=True)
@@ -49,9 +53,6 @@ def sweep(space: Union[str, Mapping[str, Any]], *, out: str, strategy: str = "gr
     parsed = space_lib.load(path)
     if backend is not None:
         import dataclasses
-        from envs.config_util import check_choice
-        from envs.valve.config import BACKENDS
-        check_choice("backend", backend, BACKENDS)
         parsed = dataclasses.replace(parsed, base={**parsed.base, "env.backend": backend})
     settings = runner.SweepSettings(space_path=path, strategy=strategy, trials=trials, batch_trials=batch_trials,
                                     seed=seed, eta=eta, rungs=rungs, devices=devices)

@@ -133,7 +133,9 @@ def test_wrist_turn_turns_each_valve_with_high_friction(turn_env, turn_batch, wr
     # After it stops, the elliptic soft contacts creep a little: MJX gives 0.0 / 0.3 / 5.4 deg
     # for square / triangle / circle after 100 steps (native MuJoCo 2.5 / 4.8 / 6.9 deg).
     assert (np.abs(slip[-1]) < 8.0).all(), slip[-1]
-    assert np.abs(slip[-1, SHAPES.index("square")]) < 2.0, slip[-1]
+    # The square holds tighter on MJX than on native MuJoCo (0.0 against 2.5 deg).
+    square_creep_bound_deg = 2.0 if turn_env.backend == "mjx" else 3.0
+    assert np.abs(slip[-1, SHAPES.index("square")]) < square_creep_bound_deg, slip[-1]
 
 
 # ----- d) low friction (case C, d=0.95) lets the circle slip, not the square ---------------------
@@ -158,6 +160,26 @@ def test_low_friction_makes_circle_slip_more_than_square(turn_env, turn_batch, w
     assert slip["circle"] - slip_high_friction > 25.0, (slip, slip_high_friction)
 
 
+def _handle_positions(env, models, state) -> np.ndarray:
+    """World positions [B, 3, 3] of the three handle geoms per env in `state`: MJX's geom_xpos,
+    or, on native MuJoCo (whose data pytree carries no geom frames), mj_kinematics of each
+    env's own model values."""
+    handles = env.index["handle_geoms"]
+    if env.backend == "mjx":
+        return np.asarray(state.pipeline_state.geom_xpos[:, handles])
+    import copy
+    import mujoco
+    out = []
+    for b in range(len(state.info["shape_id"])):
+        model = copy.copy(env.mj_model)
+        model.geom_pos[:] = np.asarray(models.geom_pos[b])
+        data = mujoco.MjData(model)
+        data.qpos[:] = np.asarray(state.pipeline_state.qpos[b])
+        mujoco.mj_kinematics(model, data)
+        out.append(data.geom_xpos[handles].copy())
+    return np.stack(out)
+
+
 # ----- e) mixed-shape batches hold all three shapes -----------------------------------------------
 def test_mixed_batch_holds_all_three_shapes(turn_env, turn_batch, hold_run):
     models, _ = turn_batch
@@ -175,7 +197,7 @@ def test_mixed_batch_holds_all_three_shapes(turn_env, turn_batch, hold_run):
         np.testing.assert_allclose(z[b, parked], unparked + scene.PARK_OFFSET_M, rtol=1e-6)
     assert len({tuple(row) for row in z.round(6)}) == 3  # three distinct layouts in the batch
     # In the simulated state: the active handle sits at the grip site, the parked ones 1 m away.
-    xpos = state0.pipeline_state.geom_xpos[:, handles]  # [B, 3, 3]
+    xpos = _handle_positions(turn_env, models, state0)  # [B, 3, 3]
     grip = state0.info["grip_pos_m"][:, None, :]
     dist = np.linalg.norm(xpos - grip, axis=-1)
     np.testing.assert_array_equal(dist.argmin(axis=1), SHAPE_IDS)
@@ -379,7 +401,7 @@ def test_shaped_reward_adds_bonuses_near_the_goal_and_costs_for_jerk_speed_and_g
                     + w.success_bonus * (error_deg < 0.5))
         assert float(angle_reward(jnp.float32(error_deg), cfg)) == pytest.approx(expected, rel=1e-5)
     assert float(angle_reward(jnp.float32(0.2), cfg)) > 1.0 > float(angle_reward(jnp.float32(3.0), cfg))
-    env = envs.make("valve", cfg)
+    env = envs.make("valve", cfg.replace(backend="mjx"))  # hand-made mjx.Data; the reward is backend-free
     data = mjx.make_data(env.sys)
     qvel = np.zeros(env.mj_model.nv, np.float32)
     qvel[env.index["arm_qvel"]] = [0.1, 0.2, 0.0, 0.0, 0.0, -0.2]

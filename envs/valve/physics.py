@@ -274,8 +274,9 @@ class MujocoPhysics:
         # velocity change over that step is the acceleration it integrated (a solver start,
         # not a result: the solver iterates from it to its tolerance, and falls back to the
         # smooth acceleration when that is better).
-        next_warmstart = np.nan_to_num((last[:, self._qvel] - before[:, self._qvel]) / self.sim_dt_s,
-                                       nan=0.0, posinf=0.0, neginf=0.0)
+        with np.errstate(over="ignore", invalid="ignore"):  # a blown-up env: the env freezes it
+            next_warmstart = np.nan_to_num((last[:, self._qvel] - before[:, self._qvel]) / self.sim_dt_s,
+                                           nan=0.0, posinf=0.0, neginf=0.0)
         new_hi, new_lo = split64(last)
         shape = lambda x: x.reshape(lead + x.shape[1:])  # noqa: E731
         return (shape(new_hi), shape(new_lo), shape(next_warmstart.astype(np.float32)),
