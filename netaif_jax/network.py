@@ -217,10 +217,17 @@ def draw_candidates(params: NetworkParams, state: NetworkState, choices: Choices
     """The random half of an iteration: candidates from fold_in(state.key, state.iteration)."""
     key = jax.random.fold_in(state.key, state.iteration)
     k_ih, k_hh, k_ho = jax.random.split(key, 3)
-    drawn = [new_weight_value(k, w.shape, params, pos, choices) for k, w, pos in zip(
-        (k_ih, k_hh, k_ho), (state.w_ih, state.w_hh, state.w_ho),
-        (state.position_ih, state.position_hh, state.position_ho))]
-    return Candidates(drawn[0][0], drawn[1][0], drawn[2][0], drawn[0][1], drawn[1][1], drawn[2][1])
+    drawn_ih = new_weight_value(k_ih, state.w_ih.shape, params, state.position_ih, choices)
+    drawn_ho = new_weight_value(k_ho, state.w_ho.shape, params, state.position_ho, choices)
+    # A network without hidden feedback (mask_hh all zero) never uses its [H, H] candidates:
+    # a weight resets only where its mask is 1. Skip drawing them then (half of all draws at
+    # the default width). Where the masks are shared by the batch (one run) the predicate is
+    # one boolean and lax.cond stays a branch under vmap; in a sweep (per-env masks) it
+    # becomes a select of both, as before. Either way the results are the same.
+    drawn_hh = jax.lax.cond(jnp.any(params.mask_hh > 0),
+                            lambda: new_weight_value(k_hh, state.w_hh.shape, params, state.position_hh, choices),
+                            lambda: (jnp.zeros_like(state.w_hh), state.position_hh))
+    return Candidates(drawn_ih[0], drawn_hh[0], drawn_ho[0], drawn_ih[1], drawn_hh[1], drawn_ho[1])
 
 
 def step(params: NetworkParams, state: NetworkState, prediction_error: jax.Array,

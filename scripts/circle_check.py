@@ -85,6 +85,38 @@ def run_backend(backend: str) -> dict:
     return {"backend": backend, "compile_s": compile_s, "wall_s": wall_s, "rows": rows}
 
 
+def contact_probe() -> dict:
+    """Both collision routines on one state: a circle squeezed by native MuJoCo to rest (200
+    physics steps), then its pad-handle contacts from mj_forward and from mjx.forward."""
+    import jax
+    import mujoco
+    import envs
+    from envs.mjx_import import mjx
+    env = envs.make("valve", shape="circle", backend="mjx")
+    m, ix = env.mj_model, env.index
+    d = mujoco.MjData(m)
+    d.qpos[ix["arm_qpos"]] = env.grasp_qpos
+    d.qpos[ix["finger_qpos"]] = env.config.scene.handle_half_width_m
+    d.ctrl[ix["arm_actuators"]] = env.grasp_qpos
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+    mujoco.mj_forward(m, d)
+    native = []
+    for i in range(d.ncon):
+        c, force = d.contact[i], np.zeros(6)
+        mujoco.mj_contactForce(m, d, i, force)
+        native.append({"geoms": f"{m.geom(c.geom1).name}-{m.geom(c.geom2).name}", "dist_mm": 1000 * float(c.dist),
+                       "pos_m": c.pos.round(5).tolist(), "normal": c.frame[:3].round(4).tolist(),
+                       "normal_force_n": float(force[0])})
+    contact = jax.jit(mjx.forward)(env.sys, mjx.put_data(m, d))._impl.contact
+    dist, pos, frame, geom = (np.asarray(x) for x in (contact.dist, contact.pos, contact.frame, contact.geom))
+    near = np.where(dist < 0.01)[0]
+    mjx_contacts = [{"geoms": f"{m.geom(int(geom[i, 0])).name}-{m.geom(int(geom[i, 1])).name}",
+                     "dist_mm": 1000 * float(dist[i]), "pos_m": pos[i].round(5).tolist(),
+                     "normal": frame[i][0].round(4).tolist()} for i in near]
+    return {"native": native, "mjx": mjx_contacts}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join("docs", "backends", "circle_check.json"))
@@ -98,7 +130,7 @@ def main() -> int:
     theory = critical_friction(ValveConfig(shape="circle"))
     results = {"theory": theory, "frictions": FRICTIONS, "turn_steps": TURN_STEPS, "hold_steps": HOLD_STEPS,
                "device": jax.devices()[0].device_kind, "jax": jax.__version__, "mujoco": mujoco.__version__,
-               "backends": [run_backend(b) for b in args.backends]}
+               "backends": [run_backend(b) for b in args.backends], "contacts": contact_probe()}
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
         json.dump(results, f, indent=1)
@@ -109,6 +141,11 @@ def main() -> int:
     for i, mu in enumerate(FRICTIONS):
         cells = [f"{b['rows'][i]['valve_deg']:.2f} / {b['rows'][i]['slip_end_deg']:.2f}" for b in results["backends"]]
         print(f"| {mu:g}{' (< mu*)' if mu < theory['critical_friction'] else ''} | " + " | ".join(cells) + " |")
+    print("contacts of one squeezed circle at rest (native MuJoCo's equilibrium), from each collision routine:")
+    for backend, contacts in results["contacts"].items():
+        for c in contacts:
+            print(f"  {backend:6s} {c['geoms']}: dist {c['dist_mm']:+.3f} mm at {c['pos_m']}, normal {c['normal']}"
+                  + (f", normal force {c['normal_force_n']:.1f} N" if "normal_force_n" in c else ""))
     return 0
 
 

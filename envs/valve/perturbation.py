@@ -89,9 +89,18 @@ def observe(rng: jax.Array, handle_pos_m: jax.Array, valve_angle_rad: jax.Array,
     Returns (observed handle position m [3], observed angle rad [], observed unit axis [3]).
     cfg: a DisturbanceConfig or DisturbanceValues.
     """
+    if _static_zero(cfg.location_noise_m) and _static_zero(cfg.orientation_noise_deg):
+        # No noise in this config (Python zeros, not per-env data): the same numbers as
+        # adding zero times the draws, without drawing them (threefry is a visible share of
+        # a CPU step at thousands of envs).
+        return handle_pos_m, valve_angle_rad, _unit(valve_axis)
     k_pos, k_ang, k_axis = jax.random.split(rng, 3)
     sigma_rad = cfg.orientation_noise_deg * DEG
     pos = handle_pos_m + cfg.location_noise_m * jax.random.normal(k_pos, (3,))
     angle = valve_angle_rad + sigma_rad * jax.random.normal(k_ang)
     axis = _unit(valve_axis + sigma_rad * jax.random.normal(k_axis, (3,)))
     return pos, angle, axis
+
+
+def _static_zero(value) -> bool:
+    return isinstance(value, (int, float)) and value == 0
