@@ -53,15 +53,8 @@ def resolve_config(config=None, **overrides):
         with open(config) as f:
             base = RunConfig.from_dict(json.load(f))
     config = base.replace(**overrides) if overrides else base
-    return resolve_backend(config)
-
-
-def resolve_backend(run_config):
-    """run_config with env.backend "auto" replaced by the backend this machine runs (so
-    config.json says which physics ran); a backend this machine cannot run fails here."""
-    from envs.valve.physics import resolve_backend as resolve
-    backend = resolve(run_config.env.backend)
-    return run_config if backend == run_config.env.backend else run_config.replace(**{"env.backend": backend})
+    from netaif_jax.config import resolve_backend
+    return resolve_backend(config)   # "auto" -> the physics that runs here, before config.json
 
 
 def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None, progress: bool = True,

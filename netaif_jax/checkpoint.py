@@ -38,7 +38,8 @@ def save(mgr, done: int, params, carry, run: RunConfig, topology_counts: dict, w
     """Saves (params, carry) and the run record as step `done` (iterations completed)."""
     ocp = _ocp()
     paths, leaves = _flat({"params": params, "carry": carry})
-    record = {"format": FORMAT, "iterations_done": int(done), "config": run.to_dict(),
+    from netaif_jax.config import resolve_backend
+    record = {"format": FORMAT, "iterations_done": int(done), "config": resolve_backend(run).to_dict(),
               "topology": dict(topology_counts), "leaves": paths}
     mgr.save(int(done), args=ocp.args.Composite(
         state=ocp.args.StandardSave(_nonempty(leaves)),
@@ -83,7 +84,8 @@ def restore(directory: str, experiment, step: Optional[int] = None,
     if record.get("format") != FORMAT:
         raise ConfigError(f"checkpoint {directory!r} step {step} has format {record.get('format')!r}; "
                           f"this version reads {FORMAT!r}")
-    saved = RunConfig.from_dict(record["config"])
+    from netaif_jax.config import resolve_backend
+    saved = resolve_backend(RunConfig.from_dict(record["config"]))
     if _fixed_part(saved) != _fixed_part(experiment.run):
         differ = _differences(_fixed_part(saved).to_dict(), _fixed_part(experiment.run).to_dict())
         raise ConfigError(f"checkpoint {directory!r} was written by a different config "

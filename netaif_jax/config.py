@@ -192,6 +192,15 @@ class RunConfig(_Config):
         check_positive_int("devices", self.devices, minimum=0)
 
 
+def resolve_backend(run: "RunConfig") -> "RunConfig":
+    """`run` with env.backend "auto" replaced by the physics this machine runs (MJX on an
+    accelerator, native MuJoCo on a CPU), so a config says what ran; a backend this machine
+    cannot run fails here, before anything compiles. Imports jax (to ask for the device)."""
+    from envs.valve.physics import resolve_backend as resolve
+    backend = resolve(run.env.backend)
+    return run if backend == run.env.backend else run.replace(**{"env.backend": backend})
+
+
 def n_channels() -> int:
     """Error (= action) channels of the valve task: six arm joints and the gripper."""
     from envs.valve.env import ACTION_SIZE

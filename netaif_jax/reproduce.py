@@ -663,7 +663,7 @@ def cmd_reproduce(args) -> int:
             base = RunConfig.from_json(f.read())
     if args.backend is not None:
         base = base.replace(**{"env.backend": args.backend})
-    from netaif_jax.api import resolve_backend
+    from netaif_jax.config import resolve_backend
     base = resolve_backend(base)  # the report names the physics that ran, and the resume hash holds it
     for run_dir in args.baselines or []:
         if not os.path.exists(os.path.join(run_dir, "summary.json")):

@@ -25,7 +25,7 @@ from flax import struct
 
 import envs
 from netaif_jax import control_laws, metrics, network, topology
-from netaif_jax.config import RunConfig, n_channels, validate_devices, validate_topology
+from netaif_jax.config import RunConfig, n_channels, resolve_backend, validate_devices, validate_topology
 
 
 @struct.dataclass
@@ -85,6 +85,7 @@ class Experiment:
         configurations, see concat_trials); otherwise masks and numbers are shared.
         devices: the devices to split the envs over (default: the first run.devices of the
         job's devices, all of them for 0; a sweep passes its process's local ones)."""
+        run = resolve_backend(run)  # env.backend "auto" -> what runs: checkpoints and summaries say so
         self.run = run
         self.env = env if env is not None else envs.make("valve", run.env)
         channels = n_channels()

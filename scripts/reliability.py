@@ -122,7 +122,7 @@ def main() -> int:
         changes[key] = _parse_value(value)
     if args.backend is not None:
         changes["env.backend"] = args.backend
-    from netaif_jax.api import resolve_backend
+    from netaif_jax.config import resolve_backend
     base = resolve_backend(base.replace(**changes))   # a wrong field fails here, before any compile
     label = args.label or (os.path.splitext(os.path.basename(args.config))[0] if args.config else "defaults")
     os.makedirs(args.out, exist_ok=True)

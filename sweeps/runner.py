@@ -26,7 +26,7 @@ import numpy as np
 
 from envs.config_util import ConfigError, check_choice, check_positive_int
 from envs.valve.config import SHAPES
-from netaif_jax.api import resolve_backend
+from netaif_jax.config import resolve_backend
 from netaif_jax.config import RunConfig
 from sweeps import space as space_lib
 from sweeps import strategies

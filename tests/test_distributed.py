@@ -16,11 +16,12 @@ import pandas as pd
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# 8 envs (all three handle shapes), 20 iterations in chunks of 10: 4 envs per device block.
+# 8 envs (all three handle shapes), 40 iterations in chunks of 10: 4 envs per device block (the
+# first essential-variable test, at iteration 20, makes sure weights are redrawn).
 # Two devices, not four: on the CPU each device compiles its own copy of the block program
 # (the cache key names the device), and 4 cost ~100 s more of a cold 2-core run; 2 blocks
 # already catch a block joined out of order or a device computing another's envs.
-RUN = ["run", "--shape", "all", "--envs", "8", "--iterations", "20", "--chunk", "10", "--seed", "5",
+RUN = ["run", "--shape", "all", "--envs", "8", "--iterations", "40", "--chunk", "10", "--seed", "5",
        "--exact", "--quiet", "--json"]
 COLUMNS = ["env", "shape", "final_error_deg", "converged", "iterations_to_convergence", "resets_total", "failed"]
 CLI = "import sys; from netaif_jax import cli; sys.exit(cli.main(sys.argv[1:]))"
@@ -83,7 +84,7 @@ def test_batch_on_2_forced_cpu_devices_equals_one_device_bit_for_bit(single_and_
     assert one["exact_cpu_mode"] and split["exact_cpu_mode"]
     pd.testing.assert_frame_equal(_per_env(single_and_split["split"]), _per_env(single_and_split["one"]),
                                   check_exact=True)
-    # Not a trivial pass: 20 iterations moved every valve and redrew weights.
+    # Not a trivial pass: 40 iterations moved every valve and redrew weights.
     errors = _per_env(single_and_split["one"])
     assert errors["resets_total"].sum() > 0 and errors["final_error_deg"].nunique() == len(errors)
 

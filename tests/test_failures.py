@@ -1,18 +1,22 @@
-"""Failure classes (metrics.classify_failures): constructed cases, on numbers and on real MJX states.
+"""Failure classes (metrics.classify_failures): constructed cases, on numbers and on real env states.
 
 The real-state cases reuse conftest's shared turn program: random actions fling the arm off
 the handle ("grasp_lost"), zero actions hold it, and a NaN action freezes an env ("nan").
+They are about the classes, not the physics, so they run on the native backend only (the
+env's own tests run both backends).
 """
 
 from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from netaif_jax import metrics
 from conftest import NAN_ENV, block
 
 F = metrics.FAILURE_CLASSES
+native_only = pytest.mark.parametrize("turn_env", ["mujoco"], indirect=True)
 
 
 def classify(final, converged=False, failed=False, lost_at=-1, max_error=None, window=np.inf):
@@ -64,6 +68,7 @@ def _outcome_of_trajectory(trajectory, failed, grasp_lost_m=0.02):
                                               outcome.max_error_deg, outcome.window_error_deg), distance
 
 
+@native_only
 def test_flung_arm_is_grasp_lost_and_a_held_one_is_not(hold_run):
     actions, (state0, final, trajectory) = hold_run
     outcome, classes, distance = _outcome_of_trajectory(trajectory, np.asarray(final.info["failed"]) > 0)
@@ -79,6 +84,7 @@ def test_flung_arm_is_grasp_lost_and_a_held_one_is_not(hold_run):
             assert F[classes[env]] == "grasp_lost"
 
 
+@native_only
 def test_nan_action_is_class_nan(nan_run):
     actions, (state0, final, trajectory) = nan_run
     failed = np.asarray(final.info["failed"]) > 0
@@ -87,6 +93,7 @@ def test_nan_action_is_class_nan(nan_run):
     assert F[classes[NAN_ENV]] == "nan"
 
 
+@pytest.mark.parametrize("full_env", ["mujoco"], indirect=True)
 def test_full_task_law_regrasps_after_a_lost_grasp(full_env):
     """The full task's law, holding phase 'turn' with the gripper far from the handle (the home
     pose), starts again from 'reach'; with regrasp off it keeps turning (monotone switching)."""
