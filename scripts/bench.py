@@ -49,7 +49,8 @@ def _size_worker(args) -> int:
     # Every preset of a size runs in this one process, so their ratio is measured side by side.
     for preset in args.presets:
         row = bench_size(args.size, args.iterations, args.repeats, "mixed", "A", 0.75, tuple(args.which),
-                         physics_preset=preset)
+                         physics_preset=preset, backend=args.backend)
+        row["backend"] = args.backend
         stats = jax.devices()[0].memory_stats() or {}
         if "peak_bytes_in_use" in stats:   # the process's peak so far: an upper bound for later presets
             row["peak_bytes"] = stats["peak_bytes_in_use"]
@@ -58,10 +59,11 @@ def _size_worker(args) -> int:
     return 0
 
 
-def run_size(n_envs: int, iterations: int, repeats: int, which, presets, timeout_s: float) -> list:
+def run_size(n_envs: int, iterations: int, repeats: int, which, presets, timeout_s: float,
+             backend: str = "mjx") -> list:
     """The rows of one batch size, one per physics preset (a single skipped row if it failed)."""
     cmd = [sys.executable, os.path.abspath(__file__), "--_size", str(n_envs), "--iterations", str(iterations),
-           "--repeats", str(repeats), "--which", *which, "--presets", *presets]
+           "--repeats", str(repeats), "--which", *which, "--presets", *presets, "--backend", backend]
     start = time.perf_counter()
     try:
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=max(timeout_s, 1), cwd=ROOT)
@@ -79,11 +81,11 @@ def run_size(n_envs: int, iterations: int, repeats: int, which, presets, timeout
     return rows + [{"envs": n_envs, "physics_preset": p, "skipped": why} for p in presets if p not in finished]
 
 
-def bench_ppo(n_envs: int, quick: bool) -> dict:
+def bench_ppo(n_envs: int, quick: bool, backend: str = "mjx") -> dict:
     """PPO env steps/s after compile: brax's 'training/sps' of the epochs after the first."""
     import envs
     from baselines import rl
-    env = envs.make("valve", shape="mixed", case="A", deviation=0.75)
+    env = envs.make("valve", shape="mixed", case="A", deviation=0.75, backend=backend)
     if quick:
         overrides = dict(num_envs=n_envs, batch_size=n_envs, num_minibatches=1, unroll_length=5,
                          episode_length=20, num_timesteps=3 * n_envs * 5, num_evals=3)
@@ -284,6 +286,9 @@ def main(argv=None) -> int:
                         choices=list(PHYSICS_PRESETS),
                         help="physics presets to time at each size, in one process (the first is the baseline "
                              "of the ratio column)")
+    parser.add_argument("--backend", default="mjx",
+                        help="physics of the suite: mjx (the default: the bare mjx.step ceilings need it) or "
+                             "mujoco (native: the env, law and netaif rows and PPO; --which env law netaif)")
     parser.add_argument("--iterations", type=int, default=100)
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--time-budget-s", type=float, default=540.0,
@@ -307,6 +312,8 @@ def main(argv=None) -> int:
     if args._size is not None:
         args.size = args._size
         return _size_worker(args)
+    from bench_netaif import check_which
+    check_which(args.which, args.backend)   # before any compile
     if args.quick:
         args.sizes, args.iterations, args.repeats, args.ppo_envs = [4, 8], 5, 1, 8
     start = time.perf_counter()
@@ -333,7 +340,7 @@ def main(argv=None) -> int:
                 report["loop"].append({"envs": n, "skipped": f"time budget (estimated {estimate or 0:.0f} s, "
                                                              f"{max(budget, 0):.0f} s left)"})
                 continue
-            rows = run_size(n, args.iterations, args.repeats, args.which, args.presets, budget)
+            rows = run_size(n, args.iterations, args.repeats, args.which, args.presets, budget, args.backend)
             report["loop"] += rows
             timed = [r for r in rows if "skipped" not in r]
             last = {"envs": n, "process_s": timed[0]["process_s"],
@@ -342,7 +349,7 @@ def main(argv=None) -> int:
                 print(json.dumps({k: row.get(k) for k in ("envs", "physics_preset", "bare_physics_steps_per_s",
                                                           "netaif_control_steps_per_s", "netaif_over_bare",
                                                           "process_s", "skipped")}), flush=True)
-    for part, fn in (("ppo", lambda: bench_ppo(args.ppo_envs, args.quick)), ("sweep", lambda: bench_sweep(args.quick)),
+    for part, fn in (("ppo", lambda: bench_ppo(args.ppo_envs, args.quick, args.backend)), ("sweep", lambda: bench_sweep(args.quick)),
                      ("deploy", lambda: bench_deploy(args.quick))):
         if part not in args.only:
             continue

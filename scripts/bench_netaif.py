@@ -46,19 +46,34 @@ def _time(fn, *args, repeats: int) -> float:
     return best
 
 
+MJX_ONLY = ("bare", "replay")   # programs of bare mjx.step
+
+
+def check_which(which, backend: str) -> None:
+    """Refuses, before compiling, programs the backend does not have (bare mjx.step on native)."""
+    from envs.config_util import fail
+    from envs.valve.physics import resolve_backend
+    if resolve_backend(backend) != "mjx" and set(which) & set(MJX_ONLY):
+        fail("which", list(which), f"{', '.join(sorted(set(which) & set(MJX_ONLY)))} time bare mjx.step, which "
+             f"backend {backend!r} does not run; use --backend mjx or leave them out (--which env law netaif)")
+
+
 def bench_size(n_envs: int, iterations: int, repeats: int, shape: str, case: str, deviation: float,
                which: tuple = ("bare", "env", "law", "netaif", "replay"),
-               physics_preset: str = None) -> dict:
+               physics_preset: str = None, backend: str = "mjx") -> dict:
     """Times the programs named in `which` (bare, env, law, netaif, replay) at one batch size,
-    under `physics_preset` (envs/valve/config.py's PHYSICS_PRESETS; None: the default)."""
+    under `physics_preset` (envs/valve/config.py's PHYSICS_PRESETS; None: the default), on
+    `backend` ("mjx"; "mujoco" runs env, law and netaif only: bare and replay are mjx.step)."""
     import jax
     import jax.numpy as jnp
     from envs.mjx_import import mjx
     from netaif_jax import control_laws, metrics, rollout
     from netaif_jax.config import RunConfig
 
+    check_which(which, backend)
     run = RunConfig().replace(**{"env.shape": shape, "env.case": case, "env.deviation": deviation,
-                                 "envs": n_envs, "iterations": iterations, "chunk": iterations})
+                                 "envs": n_envs, "iterations": iterations, "chunk": iterations,
+                                 "env.backend": backend})
     if physics_preset is not None:
         run = run.replace(**{"env.scene.physics_preset": physics_preset})
     experiment = rollout.Experiment(run)

@@ -160,7 +160,7 @@ def main(argv=None) -> int:
         lambda event, duration, **kw: compiles.append(event) if event.endswith("backend_compile_duration") else None)
     iterations = args.chunk * (2 * args.chunks + 1)
     run = RunConfig().replace(**{"env.shape": args.shape, "env.case": "A", "env.deviation": 0.75, "envs": args.envs,
-                                 "iterations": iterations, "chunk": args.chunk})
+                                 "iterations": iterations, "chunk": args.chunk, "env.backend": "mjx"})
     experiment = rollout.Experiment(run)
     key = jax.random.PRNGKey(0)
     start = time.perf_counter()

@@ -180,7 +180,10 @@ def nan_run(turn_program, turn_batch):
 
 
 # ----- the full task (its own reset: arm at home, gripper open) --------------------------------
-@pytest.fixture(scope="session", params=PHYSICS_BACKENDS)
+# The full task's MJX program (its own reset) costs ~90 s of a cold CI run for one finiteness
+# test; the turn tests cover MJX's stepping, so CI runs the full task on native MuJoCo and
+# the slow set adds MJX.
+@pytest.fixture(scope="session", params=["mujoco", pytest.param("mjx", marks=pytest.mark.slow)])
 def full_env(request):
     return envs.make("valve", task="full", shape="mixed", action_scale_rad=0.02, backend=request.param)
 
