@@ -68,7 +68,7 @@ class BatchStepper:
         self._lock = threading.Lock()
         self._models: "OrderedDict[bytes, object]" = OrderedDict()
         self._last_batch: Dict[int, Tuple[dict, list]] = {}  # B -> (field values, models)
-        self.calls = 0
+        self.calls = 0  # host calls so far (rollout's), for benchmarks and tests
 
     # ----- layout ------------------------------------------------------------------------
     def state_slices(self) -> Dict[str, slice]:
@@ -79,17 +79,6 @@ class BatchStepper:
             out[name] = slice(start, start + size)
             start += size
         return out
-
-    def initial_state(self, qpos: np.ndarray, qvel: np.ndarray | None = None) -> np.ndarray:
-        """FULLPHYSICS state [nstate] at time 0 for qpos [nq] (qvel zero unless given)."""
-        mj, m = self._mujoco, self.model
-        d = mj.MjData(m)
-        d.qpos[:] = qpos
-        if qvel is not None:
-            d.qvel[:] = qvel
-        state = np.zeros(self.nstate)
-        mj.mj_getState(m, d, state, self.state_spec)
-        return state
 
     # ----- host side ---------------------------------------------------------------------
     def _ensure_pool(self):

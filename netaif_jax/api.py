@@ -125,7 +125,10 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
     summary.update(metrics.summarize_by_shape(result, run_config.env.target_deg))
     summary["network"] = experiment.topology.counts()
     summary["flops"] = {
-        "estimate": "XLA cost analysis, pre-fusion, one scan body times iterations",
+        "estimate": "XLA cost analysis, pre-fusion, one scan body times iterations"
+                    + ("" if experiment.env.backend == "mjx" else "; native MuJoCo's C physics is outside XLA and "
+                       "not counted in the *_with_physics figures"),
+        "physics_counted": experiment.env.backend == "mjx",
         "network_per_iteration": result["flops_network_per_iteration"],
         "network_and_physics_per_iteration": result["flops_total_per_iteration"],
         "per_iteration": result["flops_network_per_iteration"],
