@@ -197,3 +197,15 @@ def full_run(full_env):
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1.0, 1.0, (T_STEPS, N_ENVS, 7)).astype(np.float32)
     return models, actions, program(models, actions)
+
+
+# Longest files first: CI runs `pytest -n 2 --dist loadfile`, which hands whole files to the
+# two workers in collection order; starting the MJX-heavy files first keeps a long one from
+# running alone at the end (longest-processing-time-first scheduling).
+HEAVY_FILES_FIRST = ("test_env.py", "test_backends.py", "test_reproduce.py", "test_sweep_runner.py",
+                     "test_examples.py", "test_baselines.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(HEAVY_FILES_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order

@@ -59,7 +59,9 @@ def test_export_picks_the_best_env_and_writes_a_small_checked_file(pipeline):
     final = np.abs(np.asarray(pipeline["carry"].env_state.info["angle_error_deg"]))
     assert manifest["source"]["env_index"] == int(np.argmin(final))
     assert manifest["source"]["final_error_deg"] == pytest.approx(float(final.min()))
-    assert manifest["source"]["config_sha256"] == export.config_sha256(TRAIN)
+    # The run recorded its resolved config (env.backend "auto" -> the physics that ran).
+    from netaif_jax.config import resolve_backend
+    assert manifest["source"]["config_sha256"] == export.config_sha256(resolve_backend(TRAIN))
     assert manifest["topology"]["connections"] == 28 == tensors["weights"].size
     # Weights as the paper counts them: 8 bytes a connection (float32 + two int16 indices).
     assert tensors["weights"].nbytes + tensors["edge_src"].nbytes + tensors["edge_dst"].nbytes == 8 * 28
