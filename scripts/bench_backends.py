@@ -4,7 +4,8 @@
 
 For every size, each backend compiles the NetAIF loop (rollout.Experiment: control law,
 network and env, the library defaults, mixed shapes) and then runs the same first
-`--iterations` iterations from the same init, timed after compiling; the ratio is native
+`--iterations` iterations from the same init (MJX: `--mjx-iterations`, the first of them),
+timed after compiling; the ratio is native
 MuJoCo over MJX in the same process (machines are noisy: compare ratios, not absolute
 numbers across runs). Rows are written as they finish and a rerun skips sizes already in
 --out. Prints a markdown table.
@@ -43,7 +44,7 @@ def measure(backend: str, envs: int, iterations: int) -> dict:
 
 
 def markdown(rows) -> str:
-    lines = ["| envs | iterations | native MuJoCo control steps/s | MJX control steps/s | native / MJX "
+    lines = ["| envs | iterations (native / MJX) | native MuJoCo control steps/s | MJX control steps/s | native / MJX "
              "| compile native / MJX (s) |", "| ---: | ---: | ---: | ---: | ---: | ---: |"]
     sizes = sorted({r["envs"] for r in rows})
     for n in sizes:
@@ -51,7 +52,7 @@ def markdown(rows) -> str:
         if set(by) != {"mujoco", "mjx"}:
             continue
         native, mjx = by["mujoco"], by["mjx"]
-        lines.append(f"| {n:,} | {native['iterations']} | {native['control_steps_per_s']:,.0f} "
+        lines.append(f"| {n:,} | {native['iterations']} / {mjx['iterations']} | {native['control_steps_per_s']:,.0f} "
                      f"| {mjx['control_steps_per_s']:,.1f} | {native['control_steps_per_s'] / mjx['control_steps_per_s']:,.0f}x "
                      f"| {native['compile_s']:.1f} / {mjx['compile_s']:.1f} |")
     return "\n".join(lines) + "\n"
@@ -60,7 +61,10 @@ def markdown(rows) -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 1024, 4096])
-    parser.add_argument("--iterations", type=int, default=10, help="timed iterations from init, both backends")
+    parser.add_argument("--iterations", type=int, default=10, help="timed iterations from init")
+    parser.add_argument("--mjx-iterations", dest="mjx_iterations", type=int, default=None,
+                        help="MJX's timed iterations (default --iterations; MJX on a CPU takes minutes per "
+                             "iteration at 4,096 envs)")
     parser.add_argument("--out", default=os.path.join("docs", "backends", "bench_cpu.json"))
     args = parser.parse_args()
     from netaif_jax import runtime
@@ -80,9 +84,10 @@ def main() -> int:
         for backend in ("mujoco", "mjx"):
             if (backend, envs) in done:
                 continue
-            row = measure(backend, envs, args.iterations)
+            iterations = args.mjx_iterations if backend == "mjx" and args.mjx_iterations else args.iterations
+            row = measure(backend, envs, iterations)
             print(f"{backend:6s} {envs:6d} envs: {row['control_steps_per_s']:12,.1f} control steps/s "
-                  f"(compile {row['compile_s']:.1f} s, {row['wall_s']:.1f} s for {args.iterations} iterations)",
+                  f"(compile {row['compile_s']:.1f} s, {row['wall_s']:.1f} s for {iterations} iterations)",
                   flush=True)
             record["rows"].append(row)
             with open(args.out + ".tmp", "w") as f:
