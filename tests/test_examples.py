@@ -13,7 +13,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 @pytest.mark.parametrize("script, extra, expect", [
     ("run_netaif.py", [], "failure classes:"),
-    ("sweep_from_script.py", [], "converged_fraction"),
+    # The sweep API's run is covered in CI by tests/test_sweep_runner.py; the script's own
+    # subprocess (its native programs are not persistently cached) runs in the slow set.
+    pytest.param("sweep_from_script.py", [], "converged_fraction", marks=pytest.mark.slow),
     ("train_baseline.py", ["--method", "pd"], "pd: median final error"),
     ("export_and_deploy.py", [], "deployed steps"),
 ])

@@ -107,6 +107,7 @@ def test_each_configuration_equals_its_run_alone(crashed_and_resumed):
         assert rows.loc[shape, "resets_total_mean"] == float(alone_resets[env])
 
 
+@pytest.mark.slow  # CI: strategies.halving_budgets/survivors below; the end-to-end run here (~35 s of new programs)
 def test_halving_stops_the_worst_at_the_first_rung(crashed_and_resumed, tmp_path):
     space, settings = crashed_and_resumed["space"], crashed_and_resumed["settings"]
     halving = runner.SweepSettings(space_path=settings.space_path, strategy="halving", batch_trials=4,

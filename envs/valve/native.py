@@ -1,5 +1,7 @@
-"""The valve task on native MuJoCo (C, mj_step): the same scene, reset, action mapping and
-observation as env.py's MJX ValveEnv, for sim-to-sim checks and fast CPU rollouts.
+"""One valve env on native MuJoCo with NumPy alone (no JAX): the deployment-side twin of
+env.py's ValveEnv (same scene, reset, action mapping and observation), which drives the
+exported NumPy controller in sim-to-sim checks (`netaif deploy-check`). Batched native
+physics inside the compiled programs is ValveEnv's `backend="mujoco"` (physics.py), not this.
 
 Everything here mirrors env.py (ValveEnv.reset_with / step_with / _observation) and
 randomization.py (shapes, cases A/B/C) with NumPy and mujoco only: no JAX, no NetAIF.
