@@ -18,6 +18,7 @@ Both read kinematics as mjx.step leaves them: positions of the start of the last
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Tuple
 
 import jax
@@ -28,12 +29,11 @@ from flax import struct
 from envs.config_util import fail
 from envs.valve import scene
 from envs.valve.config import BACKENDS
+from envs.valve.randomization import RANDOMIZED_FIELDS
 
 # The MjModel fields randomization.randomize writes per env; the native model pytree holds
 # exactly these (full arrays, so the same randomization code serves both backends).
-NATIVE_MODEL_FIELDS: Tuple[str, ...] = ("geom_pos", "geom_friction", "body_mass", "body_inertia", "dof_damping",
-                                        "dof_frictionloss", "actuator_gainprm", "actuator_biasprm",
-                                        "actuator_forcerange")
+NATIVE_MODEL_FIELDS: Tuple[str, ...] = RANDOMIZED_FIELDS
 
 
 def resolve_backend(name: str) -> str:
@@ -149,6 +149,10 @@ class NativeModel:
                 raise ValueError(f"native model field {name!r} cannot vary per env; those that can: "
                                  f"{', '.join(NATIVE_MODEL_FIELDS)}")
         return self.replace(**params)
+
+
+assert tuple(f.name for f in dataclasses.fields(NativeModel)) == NATIVE_MODEL_FIELDS, \
+    "NativeModel must declare exactly randomization.RANDOMIZED_FIELDS"
 
 
 @struct.dataclass

@@ -27,6 +27,9 @@ from envs.valve.config import SHAPES, ValveConfig
 
 FACTOR_FLOOR = 0.01
 PROPERTIES = ("friction", "valve_mass", "valve_damping", "valve_frictionloss", "motor_strength")
+# The model fields `randomize` writes per env (the native backend's model pytree holds these).
+RANDOMIZED_FIELDS = ("geom_pos", "geom_friction", "body_mass", "body_inertia", "dof_damping",
+                     "dof_frictionloss", "actuator_gainprm", "actuator_biasprm", "actuator_forcerange")
 CASE_PROPERTIES = {
     "default": (),
     "A": PROPERTIES,
@@ -129,8 +132,7 @@ def randomize(model, rng: jax.Array, config: ValveConfig,
         return (geom_pos, geom_friction, body_mass, body_inertia, dof_damping, dof_frictionloss,
                 gainprm, biasprm, forcerange)
 
-    fields = ("geom_pos", "geom_friction", "body_mass", "body_inertia", "dof_damping",
-              "dof_frictionloss", "actuator_gainprm", "actuator_biasprm", "actuator_forcerange")
+    fields = RANDOMIZED_FIELDS
     values = jax.vmap(one)(rng, shape_ids, case_ids, deviations)
     batched = model.tree_replace(dict(zip(fields, values)))
     in_axes = jax.tree_util.tree_map(lambda _: None, model)
