@@ -65,10 +65,13 @@ class NetworkConfig(_Config):
       test or two of contact noise instead of being thrown away.
     """
 
-    # Defaults: the 2026-12-13 GPU sweep's best (docs/sweep_best_config.json: 13-26% of 1,024
-    # seeds per shape failed, against 27-54% for the option scan's defaults before it), plus the
-    # every-iteration growth bound (essential_growth 0.3), which cut failures on the CPU checks
-    # of issue 15 (README, "Reliability"). One hidden layer of 14 in per-channel blocks.
+    # Defaults: the 2026-12-13 GPU sweep's best (docs/sweep_best_config.json), with the essential
+    # test tightened by issue 24's native reliability search (docs/reliability/README.md): a
+    # growth bound of 2% (was 30%) throws a draw that drives a joint the wrong way out before it
+    # pulls the grip off the handle, and a floor of 0.003 (was 0.01) keeps testing the wrist
+    # channel down to ~0.2 deg of valve error. On tuning seeds 100000+ it converged 1,056 / 1,056
+    # envs of the Table 4 grid, against 1,049 at the old floor. One hidden layer of 14 in
+    # per-channel blocks.
     hidden_widths: Tuple[int, ...] = (14,)
     strides: Tuple[int, ...] = (7, 7)        # input->h1, h1->h2, ..., hL->output (or one for all)
     feedback: bool = False                   # backward links between hidden layers + recurrence within
@@ -85,9 +88,9 @@ class NetworkConfig(_Config):
     essential_test: str = "channel"
     essential_interval: int = 20
     essential_shrink: float = 0.052009261874424006
-    essential_floor: float = 0.01            # errors below this count as fine (control-law units)
+    essential_floor: float = 0.003           # errors below this count as fine (control-law units)
     essential_patience: int = 1              # failed tests in a row before a redraw
-    essential_growth: float = 0.3            # every-iteration bound on error growth (0: off)
+    essential_growth: float = 0.02           # every-iteration bound on error growth (0: off)
 
     def __post_init__(self):
         if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:

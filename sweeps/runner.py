@@ -107,24 +107,35 @@ def space_padding(space: space_lib.Space) -> int:
     return max(sizes)
 
 
-def make_trials(configs: Sequence[Dict[str, Any]], seeds: Sequence[int], padded_hidden: int,
-                source: str = "<space>") -> List[Trial]:
-    """Resolved, validated trials (configs x seeds); fails on any bad config before compiling,
-    naming the space file, the configuration and the field."""
+def resolved_config(overrides: Dict[str, Any], padded_hidden: int, source: str = "<space>") -> RunConfig:
+    """The RunConfig a sweep runs for `overrides`: validated (errors name the space file, the
+    configuration and the field), padded to the sweep's hidden size, backend resolved."""
     from netaif_jax.config import n_channels, validate_topology
+    try:
+        base = space_lib.run_config(overrides)
+        validate_topology(base.network, n_channels(), n_channels())
+    except ConfigError as error:
+        raise space_lib.SpaceError(f"{source}: configuration {overrides}: {error}") from None
+    resolved = base.replace(**{"network.padded_hidden": max(padded_hidden, base.network.padded_hidden)})
+    return resolve_backend(resolved)  # "auto" -> the physics that runs here, in every stored row
+
+
+def make_trials(configs: Sequence[Dict[str, Any]], seeds: Sequence[int], padded_hidden: int,
+                source: str = "<space>", cells: Sequence[Dict[str, Any]] = ({},)) -> List[Trial]:
+    """Resolved, validated trials (configs x cells x seeds, in that order); fails on any bad
+    config before compiling, naming the space file, the configuration and the field.
+
+    A configuration's trials share its config_id (the hash of its config without the cell and
+    seed), so the objective pools every cell and seed of it; `overrides` never hold the cell."""
     trials = []
     for overrides in configs:
-        try:
-            base = space_lib.run_config(overrides)
-            validate_topology(base.network, n_channels(), n_channels())
-        except ConfigError as error:
-            raise space_lib.SpaceError(f"{source}: configuration {overrides}: {error}") from None
-        resolved = base.replace(**{"network.padded_hidden": max(padded_hidden, base.network.padded_hidden)})
-        resolved = resolve_backend(resolved)  # "auto" -> the physics that runs here, in every stored row
+        resolved = resolved_config(overrides, padded_hidden, source)
         config_id = hashlib.sha256(resolved.replace(seed=0).to_json().encode()).hexdigest()[:16]
-        for seed in seeds:
-            config = resolved.replace(seed=int(seed))
-            trials.append(Trial(dict(overrides), int(seed), config, space_lib.trial_id(config, seed), config_id))
+        for cell in cells:
+            in_cell = resolved_config({**overrides, **cell}, padded_hidden, source) if cell else resolved
+            for seed in seeds:
+                config = in_cell.replace(seed=int(seed))
+                trials.append(Trial(dict(overrides), int(seed), config, space_lib.trial_id(config, seed), config_id))
     return trials
 
 
@@ -371,15 +382,19 @@ class Sweep:
         self.batches = 0
         self._check_resume(resume)
         # Validate every fixed trial now: a bad space fails before anything compiles.
+        if len(space.cells) > 1 and settings.strategy == "halving":
+            # Cells compile apart (the env is static), so a rung would rank each cell alone.
+            raise ConfigError(f"{space.path}: cells: halving ranks one compiled batch at a time and cannot "
+                              "pool cells; use the grid, random or optuna strategy")
         if settings.strategy != "optuna":
             self.candidates = strategies.candidate_configs(space, settings.strategy, settings.trials, settings.seed)
-            self.trials = make_trials(self.candidates, self.seeds, self.padding, space.path)
+            self.trials = make_trials(self.candidates, self.seeds, self.padding, space.path, space.cells)
         self.evaluator = Evaluator(settings.batch_trials, settings.devices)
 
     # -- bookkeeping ---------------------------------------------------------------------------
     def _manifest(self) -> dict:
         return {"settings": dataclasses.asdict(self.settings), "objective": dataclasses.asdict(self.objective),
-                "space": {"base": dict(self.space.base), "seeds": self.space.seeds,
+                "space": {"base": dict(self.space.base), "seeds": self.space.seeds, "cells": list(self.space.cells),
                           "first_seed": self.space.first_seed,
                           "parameters": [dataclasses.asdict(p) for p in self.space.parameters]},
                 "padded_hidden": self.padding}
@@ -494,11 +509,11 @@ class Sweep:
         self.skipped_trials = len(stored)
         target = self.settings.trials
         per_batch = max(1, self.settings.batch_trials // len(self.seeds))
-        bar = tqdm(total=max(0, target - done_configs) * len(self.seeds), desc="trials", unit="trial",
+        bar = tqdm(total=max(0, target - done_configs) * len(self.seeds) * len(self.space.cells), desc="trials", unit="trial",
                    disable=not self.progress)
         while done_configs < target:
             configs, handles = search.ask(min(per_batch, target - done_configs))
-            trials = make_trials(configs, self.seeds, self.padding, self.space.path)
+            trials = make_trials(configs, self.seeds, self.padding, self.space.path, self.space.cells)
             rows = []
             for batch, size in self._batches(trials):
                 rows += self._evaluate(batch, per_batch * len(self.seeds))
@@ -506,7 +521,7 @@ class Sweep:
             import pandas as pd
             frame = pd.DataFrame(rows)
             by_config = {cid: self.objective.value(g) for cid, g in frame.groupby("config_id")}
-            search.tell(handles, [by_config[t.config_id] for t in trials[::len(self.seeds)]])
+            search.tell(handles, [by_config[t.config_id] for t in trials[::len(self.seeds) * len(self.space.cells)]])
             done_configs += len(configs)
         bar.close()
 
@@ -525,7 +540,9 @@ class Sweep:
         if len(table):
             ranking = rank_configs(table, self.objective)
             best = ranking.iloc[0]
-            best_config = RunConfig.from_json(table[table["config_id"] == best["config_id"]]["config_json"].iloc[0])
+            # Rebuilt from the overrides: a row's config_json holds one cell of the configuration.
+            best_overrides = {k: strategies.decode(v) for k, v in json.loads(best["overrides_json"]).items()}
+            best_config = resolved_config({**self.space.base, **best_overrides}, self.padding, self.space.path)
             with open(os.path.join(self.out_dir, "best_config.json"), "w") as f:
                 f.write(best_config.replace(seed=0).to_json())
             summary["best"] = {"config_id": best["config_id"], "objective": float(best["objective"]),

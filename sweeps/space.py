@@ -10,8 +10,11 @@ A space file maps RunConfig fields (dotted keys, e.g. `network.threshold`) to on
 
 plus optional top-level `base:` (fixed overrides for every trial), `seeds:` (int, seeds
 per configuration), `first_seed:` (int, default 0: the seeds are first_seed, first_seed + 1,
-...; keep sweep seeds apart from the seeds a result is reported on) and `objective:` (sweeps.runner.Objective fields: metric,
-iterations_weight, bytes_weight). A bare list is shorthand for `grid`. Errors name the file, the key and
+...; keep sweep seeds apart from the seeds a result is reported on), `cells:` (a list of
+override mappings, e.g. `[{env.case: default}, {env.case: A, env.deviation: 0.75}]`: every
+configuration runs every cell with every seed, and its objective pools all of them, so a
+search ranks configurations on the whole grid at once) and `objective:` (sweeps.runner.Objective
+fields: metric, iterations_weight, bytes_weight). A bare list is shorthand for `grid`. Errors name the file, the key and
 the problem, and every trial's RunConfig is built (and so validated) before any compile.
 """
 
@@ -52,6 +55,7 @@ class Space:
     seeds: int
     objective: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     first_seed: int = 0
+    cells: Tuple[Mapping[str, Any], ...] = ({},)   # every configuration runs every cell
 
     @property
     def seed_values(self) -> List[int]:
@@ -117,6 +121,14 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
         if key not in known:
             _fail(path, f"base.{key}", "unknown parameter; known: " + ", ".join(sorted(known)))
         _check_type(path, f"base.{key}", value, known[key])
+    cells = data.get("cells", [{}])
+    if not isinstance(cells, list) or not cells or not all(isinstance(c, Mapping) for c in cells):
+        _fail(path, "cells", f"must be a non-empty list of override mappings, got {cells!r}")
+    for k, cell in enumerate(cells):
+        for key, value in cell.items():
+            if key not in known:
+                _fail(path, f"cells[{k}].{key}", "unknown parameter; known: " + ", ".join(sorted(known)))
+            _check_type(path, f"cells[{k}].{key}", value, known[key])
     objective = dict(data.get("objective") or {})
     objective_fields = ("metric", "iterations_weight", "bytes_weight")
     for key in objective:
@@ -124,7 +136,7 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
             _fail(path, f"objective.{key}", "unknown objective field; known: " + ", ".join(objective_fields))
     parameters = []
     for key, spec in data.items():
-        if key in ("base", "seeds", "first_seed", "objective"):
+        if key in ("base", "seeds", "first_seed", "objective", "cells"):
             continue
         if key not in known:
             _fail(path, key, "unknown parameter; known: " + ", ".join(sorted(known)))
@@ -155,7 +167,12 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
             for value in values:
                 _check_type(path, key, value, known[key])
         parameters.append(Parameter(key, kind, tuple(values)))
-    space = Space(path, tuple(parameters), base, seeds, objective, first_seed)
+    swept = {p.key for p in parameters} | set(base)
+    for k, cell in enumerate(cells):
+        clash = sorted(swept & set(cell))
+        if clash:
+            _fail(path, f"cells[{k}].{clash[0]}", "is also set by base or swept; a cell may only set keys nothing else sets")
+    space = Space(path, tuple(parameters), base, seeds, objective, first_seed, tuple(dict(c) for c in cells))
     try:
         from sweeps.runner import Objective
         Objective(**objective)

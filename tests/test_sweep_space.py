@@ -61,3 +61,35 @@ def test_out_of_range_value_fails_when_its_trial_is_built():
     space = sp.parse({"network.threshold": [-1.0]}, "inline")
     with pytest.raises(sp.ConfigError, match="network.threshold"):
         sp.run_config(sp.grid_trials(space)[0])
+
+
+def test_cells_run_every_configuration_on_every_cell_under_one_config_id(tmp_path):
+    """A space's cells cross every configuration, and a configuration's trials in all cells share
+    one config_id (so the objective pools them); the overrides never hold the cell."""
+    from sweeps import runner
+    path = tmp_path / "cells.yaml"
+    path.write_text("base: {envs: 3, iterations: 10, chunk: 10}\nseeds: 2\nfirst_seed: 100000\n"
+                    "cells:\n  - {env.case: default}\n  - {env.case: C, env.deviation: 0.75}\n"
+                    "network.output_gain: [1.0, 2.0]\n")
+    space = sp.load(str(path))
+    trials = runner.make_trials(sp.grid_trials(space), space.seed_values, 14, space.path, space.cells)
+    assert len(trials) == 2 * 2 * 2                                   # configs x cells x seeds
+    assert len({t.trial_id for t in trials}) == 8 and len({t.config_id for t in trials}) == 2
+    for config_trials in (trials[:4], trials[4:]):
+        assert {(t.config.env.case, t.config.env.deviation) for t in config_trials} == {("default", 0.0), ("C", 0.75)}
+        assert len({t.config_id for t in config_trials}) == 1
+        assert all("env.case" not in t.overrides for t in config_trials)
+    assert [t.seed for t in trials[:4]] == [100000, 100001, 100000, 100001]
+
+
+@pytest.mark.parametrize("cells, key, problem", [
+    ("cells: {env.case: A}\n", "cells", "non-empty list"),
+    ("cells:\n  - {env.cas: A}\n", "cells[0].env.cas", "unknown parameter"),
+    ("cells:\n  - {network.output_gain: 2.0}\n", "cells[0].network.output_gain", "also set by base or swept"),
+])
+def test_malformed_cells_name_the_key(tmp_path, cells, key, problem):
+    path = tmp_path / "bad.yaml"
+    path.write_text("seeds: 1\nnetwork.output_gain: [1.0, 2.0]\n" + cells)
+    with pytest.raises(sp.SpaceError) as error:
+        sp.load(str(path))
+    assert key in str(error.value) and problem in str(error.value)
