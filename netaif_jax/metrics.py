@@ -7,7 +7,8 @@ Table 3 shows values above 100%; ours never can).
 
 from __future__ import annotations
 
-from typing import Dict, NamedTuple
+import math
+from typing import Dict, NamedTuple, Tuple
 
 import numpy as np
 
@@ -167,6 +168,19 @@ def classify_failures(final_error_deg, converged, failed, grasp_lost_at, max_err
     code[np.asarray(failed, bool)] = FAILURE_CLASSES.index("nan")
     code[np.asarray(converged, bool)] = FAILURE_CLASSES.index("converged")
     return code
+
+
+def converged_interval(converged: int, n: int, z: float = 1.959964) -> Tuple[float, float]:
+    """95% Wilson score interval (low, high) of a converged share of `converged` out of `n` envs.
+
+    Wilson rather than the normal approximation: at 1,024 of 1,024 it still gives a lower bound
+    (99.63%) instead of the degenerate [100%, 100%]."""
+    if n <= 0:
+        return math.nan, math.nan
+    p = converged / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def failure_counts(classes: np.ndarray) -> Dict[str, float]:

@@ -62,8 +62,13 @@ def stage_rows(result, rows, default_target_deg, default_direction):
                               result["iterations_to_convergence"][index], target_deg, result["failed"][index],
                               result["failure_class"][index])
         lost = result["grasp_lost_at"][index]
+        converged = int(np.sum(result["converged"][index]))
+        low, high = metrics.converged_interval(converged, len(index))
+        errors = np.abs(np.asarray(result["final_error_deg"][index], np.float64))
         out.append({"case": case, "deviation": deviation, "target_deg": target_deg, "direction": direction,
                     "shape": SHAPES[shape_id], "envs": s["envs"], "converged_fraction": s["converged_fraction"],
+                    "converged_ci95": [low, high],
+                    "error_sd_deg": float(errors.std(ddof=1)) if errors.size > 1 else None,
                     "mean_error_deg": s["final_error_deg"]["mean"], "median_error_deg": s["final_error_deg"]["median"],
                     "p95_error_deg": s["final_error_deg"]["p95"], "accuracy_pct": s["accuracy_pct"],
                     "iterations_median": s["iterations_to_convergence"]["median"],
@@ -73,17 +78,21 @@ def stage_rows(result, rows, default_target_deg, default_direction):
 
 
 def markdown(stages) -> str:
-    lines = ["| config | backend | target | case | shape | envs | converged | mean err | p95 err | accuracy | iters (median) "
+    lines = ["| config | backend | target | case | shape | envs | converged [95% CI] | mean err | p95 err | accuracy | iters (median) "
              "| grasp lost | spun | stalled | still conv. | nan |",
              "| --- | --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for stage in stages:
         for r in stage["rows"]:
             f = r["failure_classes"]
+            if "converged_ci95" not in r:  # stage files written before the interval was recorded
+                from netaif_jax.metrics import converged_interval
+                r["converged_ci95"] = converged_interval(round(r["converged_fraction"] * r["envs"]), r["envs"])
+            low, high = r["converged_ci95"]
             case = r["case"] if r["case"] == "default" else f"{r['case']} {r['deviation']:g}"
             it = "-" if r["iterations_median"] is None else f"{r['iterations_median']:.0f}"
             lines.append(
                 f"| {stage['label']} | {stage.get('backend', 'mjx')} | {r['target_deg']:g}° {r['direction']} | {case} | {r['shape']} | {r['envs']} "
-                f"| {100 * r['converged_fraction']:.1f}% | {r['mean_error_deg']:.3f}° | {r['p95_error_deg']:.3f}° "
+                f"| {100 * r['converged_fraction']:.1f}% [{100 * low:.1f}, {100 * high:.1f}] | {r['mean_error_deg']:.3f}° | {r['p95_error_deg']:.3f}° "
                 f"| {r['accuracy_pct']:.2f}% | {it} | {100 * f['grasp_lost']:.1f}% | {100 * f['spun']:.1f}% "
                 f"| {100 * f['stalled']:.1f}% | {100 * f['still_converging']:.1f}% | {100 * f['nan']:.1f}% |")
     return "\n".join(lines) + "\n"

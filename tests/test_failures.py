@@ -108,3 +108,13 @@ def test_full_task_law_regrasps_after_a_lost_grasp(full_env):
     assert control_laws.PHASES[int(phase)] == "reach"
     _, phase = control_laws.full_error(full_env, full_env.sys, state, turn, law.replace(regrasp_distance_m=0.0))
     assert control_laws.PHASES[int(phase)] == "turn"
+
+
+def test_converged_interval_is_wilson_and_bounds_a_perfect_record():
+    low, high = metrics.converged_interval(1024, 1024)
+    assert high == 1.0 and 0.9962 < low < 0.9963          # 1,024 of 1,024 still has a lower bound
+    low, high = metrics.converged_interval(512, 1024)
+    assert low == pytest.approx(1 - high) and 0.469 < low < 0.470
+    low, high = metrics.converged_interval(0, 10)
+    assert low == 0.0 and 0.27 < high < 0.28                # Wilson, not the normal [0, 0]
+    assert all(np.isnan(metrics.converged_interval(0, 0)))
