@@ -54,6 +54,7 @@ class NetworkConfig(_Config):
       essential_interval iterations, if |error| has not shrunk by essential_shrink and is
       still above essential_floor: "network" redraws every weight; "channel" redraws the
       weights leaving that error input and entering the matching output.
+    essential_shrink_max: caps the progress the interval test asks for (see the field).
     essential_growth: a second, every-iteration essential test (0: off). A channel whose |error|
       rises above (1 + essential_growth) x its smallest |error| since its last essential redraw (and
       above essential_floor) is redrawn at once: a configuration that drives an error away is
@@ -84,6 +85,11 @@ class NetworkConfig(_Config):
     uniselector_positions: int = 25
     output_gain: float = 3.123661707029161
     output_mapping: str = "clip"             # motor command = clip/tanh(gain * output) in [-1, 1]
+    # Bound on each motor command (clip: +-limit; tanh: limit * tanh); 1 is the env's own range.
+    # A redraw then can move a joint target at most limit x action_scale_rad per step: the
+    # wrist, which saturates while it turns, turns slower, so the arm's position channels keep
+    # the grip on the handle instead of trailing it.
+    command_limit: float = 1.0
     hidden_clip: float = 10.0                # bound on hidden signals (0: none, the literal linear net)
     essential_test: str = "channel"
     essential_interval: int = 20
@@ -91,6 +97,12 @@ class NetworkConfig(_Config):
     essential_floor: float = 0.003           # errors below this count as fine (control-law units)
     essential_patience: int = 1              # failed tests in a row before a redraw
     essential_growth: float = 0.02           # every-iteration bound on error growth (0: off)
+    # Cap on the progress the interval test asks for (control-law units per essential_interval;
+    # 0: none): a channel passes once |error| fell by min(essential_shrink x reference, this).
+    # A relative bound alone asks a large error for more progress than a saturated command can
+    # make (a 90 deg turn's wrist error needs 0.06 per 20 iterations, 63% of full speed), so a
+    # working configuration is thrown out at every test while a far target is turned.
+    essential_shrink_max: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:
@@ -121,6 +133,7 @@ class NetworkConfig(_Config):
         check_positive_int("network.uniselector_positions", self.uniselector_positions, minimum=2)
         check_range("network.output_gain", self.output_gain, 0.0, low_inclusive=False)
         check_choice("network.output_mapping", self.output_mapping, OUTPUT_MAPPINGS)
+        check_range("network.command_limit", self.command_limit, 0.0, 1.0, low_inclusive=False)
         check_range("network.hidden_clip", self.hidden_clip, 0.0)
         check_choice("network.essential_test", self.essential_test, ESSENTIAL_TESTS)
         check_positive_int("network.essential_interval", self.essential_interval)
@@ -128,6 +141,7 @@ class NetworkConfig(_Config):
         check_range("network.essential_floor", self.essential_floor, 0.0)
         check_positive_int("network.essential_patience", self.essential_patience)
         check_range("network.essential_growth", self.essential_growth, 0.0)
+        check_range("network.essential_shrink_max", self.essential_shrink_max, 0.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,6 +163,11 @@ class ControlLawConfig(_Config):
     # Full task: a grip farther than this from the handle after the grasp sends the law back to
     # its first sub-goal (open, reach above, descend, grasp again). 0: never (monotone switching).
     regrasp_distance_m: float = 0.02
+    # Turn: the angle error the law passes on is clipped to this (rad; 0: never). A far target
+    # then asks for the same twist as a near one until it is this close: a 90 deg turn starts
+    # like a 45 deg one instead of with twice the joint errors, which is what the redraw tests
+    # and the grasp see. A reference governor; the goal itself is unchanged.
+    max_angle_error_rad: float = 0.0
 
     def __post_init__(self):
         for name in ("angle_gain", "position_gain", "gripper_gain"):
@@ -158,6 +177,7 @@ class ControlLawConfig(_Config):
         check_range("control_law.reach_tolerance_m", self.reach_tolerance_m, 0.0, low_inclusive=False)
         check_range("control_law.align_tolerance_deg", self.align_tolerance_deg, 0.0, low_inclusive=False)
         check_range("control_law.regrasp_distance_m", self.regrasp_distance_m, 0.0, 0.5)
+        check_range("control_law.max_angle_error_rad", self.max_angle_error_rad, 0.0, 3.2)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -42,6 +42,7 @@ class LawGains:
     reach_tolerance_m: jax.Array
     align_tolerance_deg: jax.Array
     regrasp_distance_m: jax.Array
+    max_angle_error_rad: jax.Array
 
     @classmethod
     def of(cls, config: ControlLawConfig, batch: int | None = None) -> "LawGains":
@@ -95,6 +96,13 @@ def _gripper_error(env, env_state, target_opening_m: float, law: ControlLawConfi
     return law.gripper_gain * (target_opening_m - ctrl)
 
 
+def governed_angle_error(info, law: ControlLawConfig) -> jax.Array:
+    """target - observed angle (rad), clipped to +-max_angle_error_rad where that is > 0."""
+    angle_error = info["target_angle_rad"] - info["observed_valve_angle_rad"]
+    limit = law.max_angle_error_rad
+    return jnp.where(limit > 0, jnp.clip(angle_error, -limit, limit), angle_error)
+
+
 def init_law_state() -> jax.Array:
     """Law state of one env: the sub-goal index (int32); `turn` stays in its last phase."""
     return jnp.zeros((), jnp.int32)
@@ -103,8 +111,7 @@ def init_law_state() -> jax.Array:
 def turn_error(env, model, env_state, law: ControlLawConfig) -> jax.Array:
     """Turn task: [dq_1..dq_6, gripper] that holds the grasp aligned and turns by the angle error."""
     info = env_state.info
-    angle_error = info["target_angle_rad"] - info["observed_valve_angle_rad"]
-    twist = law.angle_gain * angle_error * info["observed_valve_axis"]
+    twist = law.angle_gain * governed_angle_error(info, law) * info["observed_valve_axis"]
     position_error = info["observed_handle_pos_m"] - info["grip_pos_m"]
     dq = _ik_step(env, model, env_state, position_error, _alignment(info) + twist, law)
     return jnp.concatenate([dq, _gripper_error(env, env_state, 0.0, law)[None]])
@@ -133,7 +140,7 @@ def full_error(env, model, env_state, phase: jax.Array, law: ControlLawConfig) -
 
     turning = phase == 3
     position_error = jnp.where(phase == 0, to_above, to_handle)
-    angle_error = info["target_angle_rad"] - info["observed_valve_angle_rad"]
+    angle_error = governed_angle_error(info, law)
     rotation = _alignment(info) + jnp.where(turning, law.angle_gain * angle_error, 0.0) * axis
     dq = _ik_step(env, model, env_state, position_error, rotation, law)
     grip_target = jnp.where(phase >= 2, 0.0, s.finger_open_m)

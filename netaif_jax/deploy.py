@@ -133,11 +133,13 @@ class Network:
         f32 = np.float32
         self.threshold, self.weight_scale = f32(o["threshold"]), f32(o["weight_scale"])
         self.output_gain, self.hidden_clip = f32(o["output_gain"]), f32(o["hidden_clip"])
+        self.command_limit = f32(o.get("command_limit", 1.0))  # artifacts before the option: the env's range
         self.test_interval, self.essential_interval = int(o["test_interval"]), int(o["essential_interval"])
         self.essential_shrink, self.essential_floor = f32(o["essential_shrink"]), f32(o["essential_floor"])
         # Added after format 1 shipped: files without it mean Ashby's immediate step (1).
         self.essential_patience = int(o.get("essential_patience", 1))
         self.essential_growth = f32(o.get("essential_growth", 0.0))
+        self.essential_shrink_max = f32(o.get("essential_shrink_max", 0.0))
         self.src = tensors["edge_src"].astype(np.intp)
         self.dst = tensors["edge_dst"].astype(np.intp)
         n_forward = int(np.sum(self.dst < self.n_hidden))  # edges into hidden nodes come first
@@ -262,9 +264,9 @@ class Network:
                              self.n_outputs).astype(np.float32)
         command = self.output_gain * output
         if self.output_mapping == "clip":
-            np.minimum(np.maximum(command, -1.0, out=command), 1.0, out=command)
+            np.minimum(np.maximum(command, -self.command_limit, out=command), self.command_limit, out=command)
         elif self.output_mapping == "tanh":
-            command = np.tanh(command)
+            command = self.command_limit * np.tanh(command)
         self.weights, self.hidden, self.output = w, hidden, output
         self.iteration += 1
         self.resets_last = int(idx.size)
@@ -280,11 +282,14 @@ class Network:
             keep = np.float32(1.0) - self.essential_shrink
             reference = self.reference
             self.reference = magnitude.copy()
+            def kept(ref):  # network._kept_level
+                level = keep * ref
+                return np.maximum(level, ref - self.essential_shrink_max) if self.essential_shrink_max > 0 else level
             if self.essential_test == "network":
                 norm = np.linalg.norm(inputs)
-                failed = np.full(self.n_inputs, (norm > self.essential_floor) & (norm > keep * np.linalg.norm(reference)))
+                failed = np.full(self.n_inputs, (norm > self.essential_floor) & (norm > kept(np.linalg.norm(reference))))
             else:
-                failed = (magnitude > self.essential_floor) & (magnitude > keep * reference)
+                failed = (magnitude > self.essential_floor) & (magnitude > kept(reference))
             self.strikes = np.where(failed, self.strikes + 1, 0).astype(np.int32)
             bad = self.strikes >= self.essential_patience
         size = np.full(self.n_inputs, np.linalg.norm(inputs), np.float32) if self.essential_test == "network" \
@@ -377,6 +382,7 @@ class TurnLaw:
             raise ArtifactError(f"control_law.task {law['task']!r}: this runtime implements 'turn' only")
         self.angle_gain, self.position_gain = float(law["angle_gain"]), float(law["position_gain"])
         self.damping, self.gripper_gain = float(law["damping"]), float(law["gripper_gain"])
+        self.max_angle_error_rad = float(law.get("max_angle_error_rad", 0.0))  # artifacts before it: off
         self.kinematics = Kinematics(manifest["kinematics"])
         self.slices, start = {}, 0
         for name, size in manifest["observation"]["fields"]:
@@ -392,6 +398,8 @@ class TurnLaw:
         s = self.slices
         axis = obs[s["observed_valve_axis"]]
         angle_error = obs[s["target_angle_rad"]][0] - obs[s["observed_valve_angle_rad"]][0]
+        if self.max_angle_error_rad > 0:   # control_laws.governed_angle_error
+            angle_error = float(np.clip(angle_error, -self.max_angle_error_rad, self.max_angle_error_rad))
         twist = self.angle_gain * angle_error * axis
         position_error = obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]
         tool = obs[s["grip_axis"]]

@@ -122,9 +122,10 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
                      "hidden_widths": list(net.hidden_widths), "strides": list(net.strides),
                      "feedback": net.feedback, **topo.counts()},
         "options": {**network.Choices.of(net)._asdict(),
-                    **{k: getattr(net, k) for k in ("threshold", "weight_scale", "output_gain", "hidden_clip",
+                    **{k: getattr(net, k) for k in ("threshold", "weight_scale", "output_gain", "command_limit", "hidden_clip",
                                                     "test_interval", "essential_interval", "essential_shrink",
-                                                    "essential_floor", "essential_patience", "essential_growth")}},
+                                                    "essential_floor", "essential_patience", "essential_growth",
+                                                    "essential_shrink_max")}},
         "control_law": {"task": env_cfg.task, **run.control_law.to_dict()},
         "kinematics": kinematics(experiment.env.mj_model, experiment.env.index),
         "observation": {"fields": [list(f) for f in OBSERVATION_FIELDS],
@@ -132,7 +133,7 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
                         "error_uses": ["arm_qpos_rad (Jacobian)", "grip_pos_m", "grip_axis", "observed_handle_pos_m",
                                        "observed_valve_axis", "observed_valve_angle_rad", "target_angle_rad"],
                         "error": "turn: dq = J^T (J J^T + damping^2 I)^-1 [position_gain * (handle - grip), "
-                                 "grip_axis x -valve_axis + angle_gain * (target - angle) * valve_axis]; "
+                                 "grip_axis x -valve_axis + angle_gain * clip(target - angle, +-max_angle_error_rad if > 0) * valve_axis]; "
                                  "gripper = gripper_gain * (0 - commanded finger target)"},
         "action": {"size": ACTION_SIZE, "meaning": ["joint1..joint6 target delta", "finger target delta"],
                    "arm_target_delta_rad_per_unit": env_cfg.action_scale_rad,

@@ -44,6 +44,7 @@ class NetworkParams:
     threshold: jax.Array          # []
     weight_scale: jax.Array       # []
     output_gain: jax.Array        # []
+    command_limit: jax.Array      # [] bound on |motor command| (clip and tanh mappings)
     hidden_clip: jax.Array        # [] (0: unbounded)
     test_interval: jax.Array      # [] int32
     essential_interval: jax.Array  # [] int32
@@ -51,6 +52,7 @@ class NetworkParams:
     essential_floor: jax.Array    # []
     essential_patience: jax.Array  # [] int32
     essential_growth: jax.Array   # [] (0: the every-iteration growth test is off)
+    essential_shrink_max: jax.Array  # [] cap on the progress an interval test asks for (0: none)
     uniselector_table: jax.Array  # [U] values a uniselector steps through
 
 
@@ -87,11 +89,13 @@ def make_params(config: NetworkConfig, topology: Topology, key: jax.Array) -> Ne
         mask_ih=jnp.asarray(topology.input_hidden), mask_hh=jnp.asarray(topology.hidden_hidden),
         mask_ho=jnp.asarray(topology.hidden_output), threshold=f32(config.threshold),
         weight_scale=f32(config.weight_scale), output_gain=f32(config.output_gain),
+        command_limit=f32(config.command_limit),
         hidden_clip=f32(config.hidden_clip), test_interval=jnp.asarray(config.test_interval, jnp.int32),
         essential_interval=jnp.asarray(config.essential_interval, jnp.int32),
         essential_shrink=f32(config.essential_shrink), essential_floor=f32(config.essential_floor),
         essential_patience=jnp.asarray(config.essential_patience, jnp.int32),
-        essential_growth=f32(config.essential_growth), uniselector_table=table)
+        essential_growth=f32(config.essential_growth), essential_shrink_max=f32(config.essential_shrink_max),
+        uniselector_table=table)
 
 
 def new_weight_value(key: jax.Array, shape: Tuple[int, ...], params: NetworkParams,
@@ -154,6 +158,15 @@ def associated_signals(state: NetworkState, inputs: jax.Array, choices: Choices)
             jnp.broadcast_to(jnp.abs(output)[None, :], state.w_ho.shape))
 
 
+def _kept_level(params: NetworkParams, reference: jax.Array) -> jax.Array:
+    """|error| an interval test must get under: (1 - shrink) x reference, or, with the cap on,
+    reference - min(shrink x reference, essential_shrink_max) (written so the cap off is the
+    same float as before)."""
+    level = (1.0 - params.essential_shrink) * reference
+    return jnp.where(params.essential_shrink_max > 0,
+                     jnp.maximum(level, reference - params.essential_shrink_max), level)
+
+
 def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Array,
                       choices: Choices):
     """Ashby's essential-variable test: which weights to redraw now ([I,H], [H,H], [H,O] bools),
@@ -170,12 +183,11 @@ def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Ar
     reference = jnp.where(due, magnitude, state.essential_reference)
     if choices.essential_test == "network":
         norm = jnp.linalg.norm(inputs)
-        failed = (norm > params.essential_floor) & (
-            norm > (1.0 - params.essential_shrink) * jnp.linalg.norm(state.essential_reference))
+        failed = (norm > params.essential_floor) & (norm > _kept_level(params, jnp.linalg.norm(state.essential_reference)))
         failed = jnp.broadcast_to(failed, (n_in,))
     else:
         failed = (magnitude > params.essential_floor) & (
-            magnitude > (1.0 - params.essential_shrink) * state.essential_reference)     # [I]
+            magnitude > _kept_level(params, state.essential_reference))     # [I]
     # A test that passes clears the strikes; a redraw starts the count again.
     strikes = jnp.where(due, jnp.where(failed, state.essential_strikes + 1, 0), state.essential_strikes)
     bad = due & (strikes >= params.essential_patience)
@@ -247,7 +259,8 @@ def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Arra
     Lines 5-9: every weight whose associated signal exceeds the threshold (and is not in its
     test interval) is set to new_weight_value(); the essential-variable test may add more.
     Lines 10-13: hidden = inputs @ W_ih + hidden_prev @ W_hh.
-    Lines 14-16: outputs = hidden @ W_ho become the motor commands (scaled and bounded).
+    Lines 14-16: outputs = hidden @ W_ho become the motor commands (scaled, and bounded by
+    command_limit).
     """
     inputs = prediction_error
     signals = associated_signals(state, inputs, choices)
@@ -276,9 +289,9 @@ def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Arra
     output = hidden @ w_ho
     command = params.output_gain * output
     if choices.output_mapping == "clip":
-        command = jnp.clip(command, -1.0, 1.0)
+        command = jnp.clip(command, -params.command_limit, params.command_limit)
     elif choices.output_mapping == "tanh":
-        command = jnp.tanh(command)
+        command = params.command_limit * jnp.tanh(command)
 
     new_state = state.replace(
         w_ih=w_ih, w_hh=w_hh, w_ho=w_ho,

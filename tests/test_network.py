@@ -113,6 +113,30 @@ def test_essential_growth_redraws_a_channel_the_moment_its_error_grows_past_the_
     assert float(state.essential_best[0]) == pytest.approx(0.05)
 
 
+@pytest.mark.parametrize("mapping, expected", [("clip", 0.3), ("tanh", 0.3 * np.tanh(2.0))])
+def test_command_limit_bounds_the_motor_command(mapping, expected):
+    """command_limit bounds the command (clip: +-limit, tanh: limit * tanh); 1 is the old range."""
+    params, state, choices = _three_node(threshold=1e6, output_mapping=mapping, output_gain=5.0, command_limit=0.3)
+    _, out = network.step(params, state, jnp.array([1.0]), choices)        # 5 * 0.8 * 0.5 = 2.0
+    np.testing.assert_allclose(out, [expected], rtol=1e-6)
+    params, state, choices = _three_node(threshold=1e6, output_mapping=mapping, output_gain=5.0)
+    _, out = network.step(params, state, jnp.array([-1.0]), choices)
+    np.testing.assert_allclose(out, [-1.0 if mapping == "clip" else -np.tanh(2.0)], rtol=1e-6)
+    with pytest.raises(ConfigError, match="network.command_limit"):
+        NetworkConfig(command_limit=1.5)
+
+
+def test_governed_angle_error_clips_only_when_asked():
+    from netaif_jax import control_laws
+    from netaif_jax.config import ControlLawConfig
+    info = {"target_angle_rad": jnp.float32(-1.5708), "observed_valve_angle_rad": jnp.float32(0.1)}
+    off = control_laws.governed_angle_error(info, ControlLawConfig())
+    on = control_laws.governed_angle_error(info, ControlLawConfig(max_angle_error_rad=0.5))
+    assert float(off) == pytest.approx(-1.6708) and float(on) == pytest.approx(-0.5)
+    near = {"target_angle_rad": jnp.float32(0.2), "observed_valve_angle_rad": jnp.float32(0.1)}
+    assert float(control_laws.governed_angle_error(near, ControlLawConfig(max_angle_error_rad=0.5))) == pytest.approx(0.1)
+
+
 def test_uniselector_steps_through_its_table():
     params, state, choices = _three_node(threshold=0.1, weight_distribution="uniselector",
                                          uniselector_positions=5)
