@@ -71,8 +71,10 @@ class NetworkConfig(_Config):
     # growth bound of 2% (was 30%) throws a draw that drives a joint the wrong way out before it
     # pulls the grip off the handle, and a floor of 0.003 (was 0.01) keeps testing the wrist
     # channel down to ~0.2 deg of valve error. On tuning seeds 100000+ it converged 1,056 / 1,056
-    # envs of the Table 4 grid, against 1,049 at the old floor. One hidden layer of 14 in
-    # per-channel blocks.
+    # envs of the Table 4 grid, against 1,049 at the old floor. The second search capped the
+    # progress the interval test asks for (essential_shrink_max 0.02): far targets and every
+    # case at deviation 0.9 went from 98.9% to 99.8% of its 1,848 tuning envs. One hidden
+    # layer of 14 in per-channel blocks.
     hidden_widths: Tuple[int, ...] = (14,)
     strides: Tuple[int, ...] = (7, 7)        # input->h1, h1->h2, ..., hL->output (or one for all)
     feedback: bool = False                   # backward links between hidden layers + recurrence within
@@ -102,7 +104,7 @@ class NetworkConfig(_Config):
     # A relative bound alone asks a large error for more progress than a saturated command can
     # make (a 90 deg turn's wrist error needs 0.06 per 20 iterations, 63% of full speed), so a
     # working configuration is thrown out at every test while a far target is turned.
-    essential_shrink_max: float = 0.0
+    essential_shrink_max: float = 0.02
 
     def __post_init__(self):
         if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:
