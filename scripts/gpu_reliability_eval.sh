@@ -8,7 +8,7 @@
 set -u
 source scripts/gpu_setup.sh
 export NETAIF_JAX_CACHE=/tmp/xla
-candidate=${1:-docs/reliability/defaults_2026_12_16.json}
+candidate=${1:-docs/reliability/defaults_round2.json}
 before=${2:-docs/reliability/defaults_before_issue24.json}
 mkdir -p "$OUT/rel"
 table4="table4=default,A:0.75,B:0.75,C:0.75:1024"
