@@ -131,16 +131,18 @@ def netaif_on_both():
 
 
 def test_same_seeds_agree_across_backends_under_netaif(netaif_on_both):
-    """Measured (300 iterations): the error traces stay within 0.3 / 1.1 deg for the square and
-    the triangle; the circle's differ by up to 17 deg, because MJX's capsule-cylinder contact
-    lets the held circle slip where native MuJoCo's does not (BENCHMARKS.md, "Physics
-    backends"). The networks are the same: same keys, same initial weights."""
+    """Measured (300 iterations): the error traces stay within 2.1 / 0.5 deg for the square and
+    the triangle (0.3 / 1.1 before issue 24's defaults: a 2% growth bound redraws on smaller
+    differences, so a redraw may land an iteration apart on the two backends); the circle's
+    differ by up to 17 deg, because MJX's capsule-cylinder contact lets the held circle slip
+    where native MuJoCo's does not (BENCHMARKS.md, "Physics backends"). The networks are the
+    same: same keys, same initial weights."""
     mjx, native = netaif_on_both["mjx"], netaif_on_both["mujoco"]
     np.testing.assert_array_equal(mjx["shape_id"], native["shape_id"])
     np.testing.assert_array_equal(np.asarray(mjx["params"].uniselector_table), np.asarray(native["params"].uniselector_table))
     difference = np.abs(mjx["error_trace_deg"] - native["error_trace_deg"]).max(axis=0)   # [3] per env
     square, triangle, circle = (SHAPES.index(s) for s in SHAPES)
-    assert difference[square] < 2.0 and difference[triangle] < 3.0, difference
+    assert difference[square] < 4.0 and difference[triangle] < 4.0, difference
     assert difference[circle] < 30.0, difference
     # Both turn every valve most of the way and keep hold of it.
     assert (mjx["error_trace_deg"][-1] < 35.0).all() and (native["error_trace_deg"][-1] < 35.0).all()
@@ -148,6 +150,7 @@ def test_same_seeds_agree_across_backends_under_netaif(netaif_on_both):
     assert (native["grip_distance_m"] < 0.01).all()
 
 
+@pytest.mark.slow  # its own MJX PD program (~100 s on 2 cores); CI keeps the NetAIF agreement above
 def test_same_seeds_agree_across_backends_under_pd():
     """PD on the control-law error, the shared harness, 300 iterations: both backends turn the
     square and triangle inside the tolerance and end within 0.1 deg of each other."""
