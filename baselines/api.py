@@ -22,7 +22,8 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
           timesteps: int = 2_000_000, envs: int = 256, episode_length: int = 0, eval_envs: int = 12,
           eval_iterations: int = 1000, eval_cases: Sequence[str] = (), eval_deviation: Optional[float] = None,
           tolerance_deg: float = 0.5, seed: int = 0, overrides: Optional[Dict] = None, out: str = "runs/baseline",
-          progress_log: bool = True, reward: str = "dense", backend: str = "auto") -> dict:
+          progress_log: bool = True, reward: str = "dense", backend: str = "auto", segment_steps: int = 0,
+          eval_seed: Optional[int] = None) -> dict:
     """Trains `method` (ppo, sac, sac-noise, sac-her, sac-her-noise; pd needs no training) on the
     valve env, checkpoints the policy, evaluates it, writes OUT/summary.json and returns it.
 
@@ -31,6 +32,10 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     episode_length: RL training episodes in control steps (0: eval_iterations, the judged horizon);
     reward: the env's training reward, "dense", "shaped" or "sparse" (envs/valve/config.py).
     backend: the physics, "mujoco", "mjx" or "auto" (recorded resolved in the summary's env config).
+    segment_steps: train in segments of this many env steps, checkpointing each in
+    OUT/policy_checkpoint; run again with the same arguments to resume after the last one
+    (baselines/resumable.py; 0: one segment). eval_seed: the evaluation envs' PRNG seed
+    (default seed + 1); keep the seeds a search tuned on apart from those a report uses.
     The evaluation does not read the reward: every method is judged on the final angle error.
     """
     eval_cases = list(eval_cases)
@@ -63,7 +68,12 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
         # episodes and judged at 2,000 has never seen steps 500-2,000.
         rl_overrides = dict(num_timesteps=timesteps, num_envs=envs, episode_length=episode_length or eval_iterations)
         rl_overrides.update(overrides or {})
+        from baselines import resumable
+        if not isinstance(segment_steps, int) or segment_steps < 0:
+            from envs.config_util import fail
+            fail("segment_steps", segment_steps, "must be 0 (one segment) or a positive number of env steps")
         plan = rl.training_plan(method, rl.hyperparameters(method, rl_overrides))  # too small: fails here
+        resumable.segment_plan(method, rl.hyperparameters(method, rl_overrides), segment_steps)  # and so does a segment
     env = env_registry.make("valve", env_config)
     os.makedirs(out, exist_ok=True)
     law = ControlLawConfig()
@@ -80,19 +90,22 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
 
 
         def progress(step, metrics):
-            error = float(metrics.get("eval/episode_angle_error_deg", float("nan")))
-            eval_reward = float(metrics.get("eval/episode_reward", float("nan")))
-            sps = float(metrics.get("training/sps", float("nan")))
-            curve.append({"env_steps": int(step), "eval_reward": eval_reward, "eval_summed_error_deg": error,
-                          "training_env_steps_per_s": sps})
             if progress_log:
+                error = float(metrics.get("eval/episode_angle_error_deg", float("nan")))
+                eval_reward = float(metrics.get("eval/episode_reward", float("nan")))
+                sps = float(metrics.get("training/sps", float("nan")))
                 print(f"[{method}] steps {step:>10,}  reward {eval_reward:9.2f}  summed |error| {error:9.1f} deg  "
                       f"{sps:9.0f} steps/s", file=sys.stderr, flush=True)
 
-        make_policy, params, hyper, wall_train = rl.train(method, env, seed, rl_overrides, progress)
-        # What brax trained, by its own count (the last progress call), not what was asked for:
+        from baselines import resumable
+        make_policy, params, hyper, wall_train, curve, segments = resumable.train(
+            method, env, seed, rl_overrides, out, segment_steps, progress,
+            log=lambda text: print(text, file=sys.stderr, flush=True) if progress_log else None)
+        # What brax trained, by its own count (summed over segments), not what was asked for:
         # brax rounds num_timesteps up to whole iterations per evaluation epoch.
-        training_iterations = curve[-1]["env_steps"] if curve else plan["env_steps"]
+        training_iterations = curve[-1]["env_steps"] if curve else segments["env_steps"]
+        plan = {**plan, "env_steps": segments["env_steps"], "segments": segments["segments"],
+                "segment_steps": segments["segment_steps"]}
         if training_iterations != plan["env_steps"]:
             raise RuntimeError(f"brax trained {training_iterations:,} env steps, but its arithmetic "
                                f"(baselines.rl.training_plan) says {plan['env_steps']:,}: update training_plan")
@@ -100,21 +113,19 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
             print(f"[{method}] brax trains whole iterations of {plan['env_steps_per_iteration']:,} env steps: "
                   f"{training_iterations:,} trained for --timesteps {timesteps:,}", file=sys.stderr, flush=True)
         model_bytes = rl.param_bytes(params)
-        from netaif_jax import checkpoint
-        checkpoint.save_policy(os.path.join(out, "policy_checkpoint"), training_iterations, params,
-                               {"method": method, "hyperparameters": json.loads(json.dumps(hyper, default=str)),
-                                "env": env_config.to_dict(), "seed": seed})
         policy = rl.policy_for_evaluation(make_policy, params)
         init_state = lambda key: key
 
     eval_deviation = deviation if eval_deviation is None else eval_deviation
+    eval_seed = seed + 1 if eval_seed is None else int(eval_seed)
     flops = None
     if method != "pd":
         from baselines import models
         flops = models.training_flops(method, {**hyper, "num_timesteps": training_iterations},
                                       env.observation_size, env.action_size)
     summary = {"method": method, "config": {"env": env_config.to_dict(), "hyperparameters": hyper,
-                                                  "seed": seed, "eval_envs": eval_envs,
+                                                  "seed": seed, "eval_seed": eval_seed, "eval_envs": eval_envs,
+                                                  "segment_steps": segment_steps,
                                                   "eval_iterations": eval_iterations,
                                                   "eval_cases": eval_cases, "eval_deviation": eval_deviation,
                                                   "tolerance_deg": tolerance_deg},
@@ -134,7 +145,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     _write_summary(out, summary)  # the trained policy is usable even if evaluation is cut short
 
     result = evaluate.evaluate(env_config, policy, init_state, eval_envs, eval_iterations,
-                               jax.random.PRNGKey(seed + 1), tolerance_deg, env=env)
+                               jax.random.PRNGKey(eval_seed), tolerance_deg, env=env)
     summary.update(evaluate.summary(result, env_config.target_deg))
     summary.update(wall_s=result["wall_s"], compile_s=result["compile_s"])
     # The same policy under other randomization cases (paper Table 3): same envs count, key
@@ -143,7 +154,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     for case in eval_cases:
         case_config = env_config.replace(case=case, deviation=eval_deviation)
         case_result = evaluate.evaluate(case_config, policy, init_state, eval_envs, eval_iterations,
-                                        jax.random.PRNGKey(seed + 1), tolerance_deg,
+                                        jax.random.PRNGKey(eval_seed), tolerance_deg,
                                         env=env_registry.make("valve", case_config))
         summary["per_case"][case] = evaluate.summary(case_result, case_config.target_deg)
     summary["evaluated"] = True

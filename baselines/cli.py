@@ -21,7 +21,8 @@ def cmd_baseline(args) -> int:
                     timesteps=args.timesteps, envs=args.envs, episode_length=args.episode_length,
                     eval_envs=args.eval_envs, eval_iterations=args.eval_iterations, eval_cases=args.eval_cases,
                     eval_deviation=args.eval_deviation, tolerance_deg=args.tolerance_deg, seed=args.seed,
-                    overrides=overrides, out=args.out, reward=args.reward, backend=args.backend)
+                    overrides=overrides, out=args.out, reward=args.reward, backend=args.backend,
+                    segment_steps=args.segment_steps, eval_seed=args.eval_seed)
     from netaif_jax.cli_run import format_rows
     print(format_rows(summary))
     for case, block in summary["per_case"].items():
@@ -65,6 +66,14 @@ def add_commands(sub) -> None:
                    help="deviation for --eval-cases (default: the training deviation)")
     p.add_argument("--tolerance-deg", dest="tolerance_deg", type=float, default=0.5)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="brax trainer override")
+    p.add_argument("--eval-seed", dest="eval_seed", type=int, default=None,
+                   help="the evaluation envs' seed (default: --seed + 1); report on seeds no search tuned on")
+    p.add_argument("--segment-steps", dest="segment_steps", type=int, default=0,
+                   help="train in segments of this many env steps, checkpointing each; the same command "
+                        "resumes after the last finished segment (0: one segment)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="brax trainer override (JSON values, "
+                   "e.g. network={\"value_hidden_layer_sizes\":[128,128]})")
     p.add_argument("--out", default="runs/baseline")
     p.set_defaults(func=cmd_baseline)
+    from baselines import grid
+    grid.add_commands(sub)

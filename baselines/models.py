@@ -20,17 +20,60 @@ PPO_FAMILY = ("ppo",)
 SAC_FAMILY = ("sac", "sac-noise", "sac-her", "sac-her-noise")
 
 
-def networks(method: str, observation_size: int, action_size: int, normalize_observations: bool = True):
-    """brax's PPONetworks or SACNetworks for `method`, as its trainer builds them by default."""
+# brax's network-factory arguments a run may set (hyperparameters["network"]); the rest keep
+# brax's defaults. Sizes are lists of hidden widths.
+NETWORK_ARGUMENTS = {
+    "ppo": ("policy_hidden_layer_sizes", "value_hidden_layer_sizes", "init_noise_std"),
+    "sac": ("hidden_layer_sizes", "init_noise_std", "policy_network_layer_norm", "q_network_layer_norm"),
+}
+
+
+def _family(method: str) -> str:
+    if method in PPO_FAMILY:
+        return "ppo"
+    if method in SAC_FAMILY:
+        return "sac"
+    raise ValueError(f"unknown RL method {method!r}; allowed: {', '.join(PPO_FAMILY + SAC_FAMILY)}")
+
+
+def check_network(method: str, network: Dict) -> Dict:
+    """`network` (factory arguments) checked against what brax's factory for `method` takes;
+    sizes become tuples. A wrong key or size fails here, before anything compiles."""
+    from envs.config_util import fail
+    allowed = NETWORK_ARGUMENTS[_family(method)]
+    out = {}
+    for key, value in (network or {}).items():
+        if key not in allowed:
+            fail(f"network.{key}", value, f"is not a {_family(method).upper()} network argument; allowed: "
+                 f"{', '.join(allowed)}")
+        if key.endswith("layer_sizes"):
+            if (not isinstance(value, (list, tuple)) or not value
+                    or not all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in value)):
+                fail(f"network.{key}", value, "must be a non-empty list of positive integers (hidden widths)")
+            value = tuple(value)
+        elif key == "init_noise_std" and not (isinstance(value, (int, float)) and value > 0):
+            fail(f"network.{key}", value, "must be a positive number")
+        out[key] = value
+    return out
+
+
+def network_factory(method: str, network: Dict):
+    """brax's make_ppo_networks / make_sac_networks with `network`'s arguments bound."""
+    import functools
+    if _family(method) == "ppo":
+        from brax.training.agents.ppo import networks as ppo_networks
+        return functools.partial(ppo_networks.make_ppo_networks, **check_network(method, network))
+    from brax.training.agents.sac import networks as sac_networks
+    return functools.partial(sac_networks.make_sac_networks, **check_network(method, network))
+
+
+def networks(method: str, observation_size: int, action_size: int, normalize_observations: bool = True,
+             network: Dict | None = None):
+    """brax's PPONetworks or SACNetworks for `method`, as its trainer builds them with
+    `network_factory(method, network)` (brax's defaults when `network` is empty)."""
     from brax.training.acme import running_statistics
     normalize = running_statistics.normalize if normalize_observations else (lambda x, y: x)
-    if method in PPO_FAMILY:
-        from brax.training.agents.ppo import networks as ppo_networks
-        return ppo_networks.make_ppo_networks(observation_size, action_size, preprocess_observations_fn=normalize)
-    if method in SAC_FAMILY:
-        from brax.training.agents.sac import networks as sac_networks
-        return sac_networks.make_sac_networks(observation_size, action_size, preprocess_observations_fn=normalize)
-    raise ValueError(f"unknown RL method {method!r}; allowed: {', '.join(PPO_FAMILY + SAC_FAMILY)}")
+    return network_factory(method, network or {})(observation_size, action_size, preprocess_observations_fn=normalize)
 
 
 def _init_all(method: str, nets, observation_size: int, key: jax.Array) -> Dict:
@@ -47,10 +90,11 @@ def _init_all(method: str, nets, observation_size: int, key: jax.Array) -> Dict:
     return out
 
 
-def params_template(method: str, observation_size: int, action_size: int, normalize_observations: bool = True):
+def params_template(method: str, observation_size: int, action_size: int, normalize_observations: bool = True,
+                    network: Dict | None = None):
     """Zero-cost (abstract) pytree shaped like the params `train` returns for `method`:
     (normalizer, policy, value) for PPO, (normalizer, policy) for SAC."""
-    nets = networks(method, observation_size, action_size, normalize_observations)
+    nets = networks(method, observation_size, action_size, normalize_observations, network)
     init = jax.eval_shape(lambda k: _init_all(method, nets, observation_size, k), jax.random.PRNGKey(0))
     if method in PPO_FAMILY:
         return init["normalizer"], init["policy"], init["value"]
@@ -73,10 +117,12 @@ def load_policy(run_dir: str, env) -> Tuple[Callable, Callable, Dict]:
     method = summary["method"]
     if method not in PPO_FAMILY + SAC_FAMILY:
         raise ConfigError(f"{run_dir!r} holds a {method!r} run, which has no trained policy to load")
-    normalize = bool(summary["config"]["hyperparameters"].get("normalize_observations", True))
-    template = params_template(method, env.observation_size, env.action_size, normalize)
+    hyper = summary["config"]["hyperparameters"]
+    normalize = bool(hyper.get("normalize_observations", True))
+    network = hyper.get("network", {})
+    template = params_template(method, env.observation_size, env.action_size, normalize, network)
     params, _ = checkpoint.restore_policy(os.path.join(run_dir, "policy_checkpoint"), template)
-    nets = networks(method, env.observation_size, env.action_size, normalize)
+    nets = networks(method, env.observation_size, env.action_size, normalize, network)
     if method in PPO_FAMILY:
         from brax.training.agents.ppo import networks as ppo_networks
         make_policy = ppo_networks.make_inference_fn(nets)
@@ -115,7 +161,8 @@ def training_flops(method: str, hyper: Dict, observation_size: int, action_size:
     """
     from brax.training.agents.ppo import losses as ppo_losses
     from brax.training.agents.sac import losses as sac_losses
-    nets = networks(method, observation_size, action_size, hyper.get("normalize_observations", True))
+    nets = networks(method, observation_size, action_size, hyper.get("normalize_observations", True),
+                    hyper.get("network", {}))
     params = _init_all(method, nets, observation_size, jax.random.PRNGKey(0))
     key = jax.random.PRNGKey(1)
     env_steps = int(hyper["num_timesteps"])

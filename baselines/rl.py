@@ -39,7 +39,11 @@ def hyperparameters(method: str, overrides: Dict) -> Dict:
     """The brax trainer arguments `train` uses: the method's defaults, then `overrides`."""
     if method not in METHODS:
         raise ValueError(f"unknown RL method {method!r}; allowed: {', '.join(METHODS)}")
-    return {**(PPO_DEFAULTS if method == "ppo" else SAC_DEFAULTS), **overrides}
+    hyper = {**(PPO_DEFAULTS if method == "ppo" else SAC_DEFAULTS), **overrides}
+    if hyper.get("network"):
+        from baselines import models
+        models.check_network(method, hyper["network"])  # names the field before anything compiles
+    return hyper
 
 
 def training_plan(method: str, hyper: Dict) -> Dict:
@@ -87,9 +91,14 @@ def training_plan(method: str, hyper: Dict) -> Dict:
 
 
 def train(method: str, env, seed: int, overrides: Dict, progress: Callable | None = None,
-          ou: Optional[noise.OUConfig] = None, her_probability: float = 0.8
-          ) -> Tuple[Callable, object, Dict, float]:
+          ou: Optional[noise.OUConfig] = None, her_probability: float = 0.8, extra: Optional[Dict] = None,
+          env_steps_before: int = 0) -> Tuple[Callable, object, Dict, float]:
     """Trains `method` on `env`. Returns (make_policy, params, hyperparameters, wall_s).
+
+    extra: further brax trainer arguments that are not hyperparameters (not recorded), such
+    as restore_params (baselines/resumable.py continues a run through them).
+    env_steps_before: env steps trained before this call (a continued run), where the OU
+    noise's annealing picks up.
 
     sac-noise adds annealed OU noise to SAC's own exploration (a wrapper between brax's
     domain-randomization and episode wrappers); sac-her relabels sampled replay batches with
@@ -97,15 +106,17 @@ def train(method: str, env, seed: int, overrides: Dict, progress: Callable | Non
     """
     hyper = hyperparameters(method, overrides)
     training_plan(method, hyper)   # a request brax would round far up fails here, before compiling
+    from baselines import models
+    network = hyper.pop("network", {}) or {}
+    extra = {**(extra or {}), "network_factory": models.network_factory(method, network)}  # a bad network fails here
     if method == "ppo":
         from brax.training.agents.ppo import train as trainer
     else:
         from brax.training.agents.sac import train as trainer
-    extra = {}
-    recorded = dict(hyper)
+    recorded = dict(hyper, network=dict(network))
     if method.endswith("noise"):
         ou = ou or noise.OUConfig()
-        extra["wrap_env_fn"] = _wrap_with_ou_noise(ou)
+        extra["wrap_env_fn"] = _wrap_with_ou_noise(ou, env_steps_before)
         recorded["ou_noise"] = ou.__dict__
     use_her = "her" in method
     if use_her:
@@ -144,7 +155,7 @@ def _her_replay(config, probability: float):
         sac_train.replay_buffers = original
 
 
-def _wrap_with_ou_noise(ou: noise.OUConfig):
+def _wrap_with_ou_noise(ou: noise.OUConfig, env_steps_before: int = 0):
     """brax's training wrap with an OU-noise layer right after the (randomized) vmap."""
     from brax.envs.base import Wrapper
     from brax.envs.wrappers import training as wrappers
@@ -156,7 +167,7 @@ def _wrap_with_ou_noise(ou: noise.OUConfig):
             state.info["ou_noise"] = jnp.zeros((batch, self.env.action_size))
             state.info["ou_key"] = jax.random.split(rng[0], batch)
             # Per env (brax vmaps every info leaf); each holds the global env-step count.
-            state.info["ou_env_steps"] = jnp.zeros(batch)
+            state.info["ou_env_steps"] = jnp.full(batch, float(env_steps_before))
             return state
 
         def step(self, state, action):

@@ -1,0 +1,298 @@
+"""An RL experiment grid: labelled method configs x training seeds, one env, one evaluation.
+
+Used twice with the same code: a small hyperparameter search (tuning training seeds, tuning
+evaluation seeds) and the reported runs (other training seeds, other evaluation seeds).
+
+    netaif rl-grid --spec baselines/specs/experiment2.json --out docs/baselines/experiment2
+
+Each (label, training seed) trains and evaluates through `baselines.api.train` into
+OUT/<label>/seed_<s>/ (summary.json, policy_checkpoint/). Training runs in segments, so a
+stopped grid resumes inside the run it was in; a run whose summary says it was evaluated
+is skipped. After every run the grid rewrites:
+- OUT/spec.json: the resolved spec (what ran);
+- OUT/runs.csv: one row per run (env steps as brax trained them, wall s, machine, TFLOPs,
+  mean / median / p95 final error, accuracy, converged, per shape);
+- OUT/summary.md: per label, the mean over training seeds, with the spread;
+- OUT/curves.png: brax's evaluation during training, per label and seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from typing import Dict, List, Optional, Tuple
+
+from envs.config_util import ConfigError, check_choice, check_positive_int, fail
+
+RL_METHODS = ("ppo", "sac", "sac-noise", "sac-her", "sac-her-noise")
+
+
+@dataclasses.dataclass(frozen=True)
+class MethodSpec:
+    """One labelled method config: brax trainer overrides (`set`) on top of the run's budget."""
+    method: str
+    timesteps: int
+    envs: int = 256
+    segment_steps: int = 0
+    episode_length: int = 0          # 0: the evaluation's iterations (the judged horizon)
+    reward: str = "dense"
+    set: Dict = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class GridSpec:
+    name: str
+    methods: Dict[str, MethodSpec]
+    training_seeds: Tuple[int, ...] = (0, 1, 2)
+    shape: str = "mixed"
+    task: str = "turn"
+    case: str = "A"
+    deviation: float = 0.75
+    backend: str = "mujoco"
+    eval_envs: int = 384
+    eval_iterations: int = 2000
+    eval_seed: int = 0
+    tolerance_deg: float = 0.5
+
+    def to_dict(self) -> dict:
+        out = dataclasses.asdict(self)
+        out["training_seeds"] = list(self.training_seeds)
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "GridSpec":
+        """A checked spec; a wrong field fails here (before anything compiles), naming it."""
+        from envs.valve.config import CASES, REWARDS
+        data = dict(data)
+        known = {f.name for f in dataclasses.fields(cls)}
+        for key in data:
+            if key not in known:
+                fail(key, data[key], f"is not a grid field; known: {', '.join(sorted(known))}")
+        if "name" not in data or "methods" not in data:
+            fail("methods" if "name" in data else "name", None, "is required")
+        methods = {}
+        method_fields = {f.name for f in dataclasses.fields(MethodSpec)}
+        if not isinstance(data["methods"], dict) or not data["methods"]:
+            fail("methods", data["methods"], "must map labels to method configs")
+        for label, entry in data["methods"].items():
+            for key in entry:
+                if key not in method_fields:
+                    fail(f"methods.{label}.{key}", entry[key], f"is not a method field; known: "
+                         f"{', '.join(sorted(method_fields))}")
+            if "method" not in entry or "timesteps" not in entry:
+                fail(f"methods.{label}", entry, "needs 'method' and 'timesteps'")
+            spec = MethodSpec(**{**entry, "set": dict(entry.get("set", {}))})
+            check_choice(f"methods.{label}.method", spec.method, RL_METHODS)
+            check_choice(f"methods.{label}.reward", spec.reward, REWARDS)
+            check_positive_int(f"methods.{label}.timesteps", spec.timesteps)
+            check_positive_int(f"methods.{label}.envs", spec.envs)
+            if spec.segment_steps < 0:
+                fail(f"methods.{label}.segment_steps", spec.segment_steps, "must be 0 (one segment) or positive")
+            from baselines import rl, resumable
+            hyper = rl.hyperparameters(spec.method, _overrides(spec, int(data.get("eval_iterations", 2000))))
+            try:
+                resumable.segment_plan(spec.method, hyper, spec.segment_steps)
+            except ConfigError as error:
+                raise ConfigError(f"methods.{label}: {error}") from None
+            methods[label] = spec
+        data["methods"] = methods
+        data["training_seeds"] = tuple(int(s) for s in data.get("training_seeds", (0, 1, 2)))
+        spec = cls(**data)
+        check_choice("case", spec.case, CASES)
+        check_positive_int("eval_envs", spec.eval_envs)
+        check_positive_int("eval_iterations", spec.eval_iterations)
+        if not spec.training_seeds:
+            fail("training_seeds", list(spec.training_seeds), "must hold at least one seed")
+        return spec
+
+
+def _overrides(spec: MethodSpec, eval_iterations: int) -> Dict:
+    return {"num_timesteps": spec.timesteps, "num_envs": spec.envs,
+            "episode_length": spec.episode_length or eval_iterations, **spec.set}
+
+
+def load_spec(path: str) -> GridSpec:
+    with open(path) as f:
+        text = f.read()
+    if path.endswith((".yaml", ".yml")):
+        import yaml
+        data = yaml.safe_load(text)
+    else:
+        data = json.loads(text)
+    return GridSpec.from_dict(data)
+
+
+def run_dir(out: str, label: str, seed: int) -> str:
+    return os.path.join(out, label, f"seed_{seed}")
+
+
+def _evaluated(path: str) -> Optional[dict]:
+    try:
+        with open(os.path.join(path, "summary.json")) as f:
+            summary = json.load(f)
+    except (OSError, json.JSONDecodeError):
+        return None
+    return summary if summary.get("evaluated") else None
+
+
+def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None) -> "object":
+    """Trains and evaluates every (label, seed) not yet evaluated; returns the runs table."""
+    from tqdm import tqdm
+    from baselines.api import train
+    log = log or (lambda text: print(text, file=sys.stderr, flush=True))
+    os.makedirs(out, exist_ok=True)
+    _check_same_spec(spec, out)
+    with open(os.path.join(out, "spec.json"), "w") as f:
+        json.dump(spec.to_dict(), f, indent=2, sort_keys=True)
+    labels = [label for label in spec.methods if not only or label in only]
+    jobs = [(label, seed) for label in labels for seed in spec.training_seeds]
+    bar = tqdm(jobs, desc=f"{spec.name} runs", unit="run", file=sys.stderr)
+    for label, seed in bar:
+        path = run_dir(out, label, seed)
+        bar.set_postfix_str(f"{label} seed {seed}")
+        if _evaluated(path):
+            continue
+        m = spec.methods[label]
+        start = time.perf_counter()
+        train(m.method, shape=spec.shape, task=spec.task, case=spec.case, deviation=spec.deviation,
+              timesteps=m.timesteps, envs=m.envs, episode_length=m.episode_length, eval_envs=spec.eval_envs,
+              eval_iterations=spec.eval_iterations, tolerance_deg=spec.tolerance_deg, seed=seed,
+              overrides=dict(m.set), out=path, reward=m.reward, backend=spec.backend,
+              segment_steps=m.segment_steps, eval_seed=spec.eval_seed)
+        log(f"[{spec.name}] {label} seed {seed}: {time.perf_counter() - start:.0f} s")
+        write_tables(spec, out)
+    return write_tables(spec, out)
+
+
+def _check_same_spec(spec: GridSpec, out: str) -> None:
+    """A grid folder holds one spec; labels may be added, a label's config may not change."""
+    path = os.path.join(out, "spec.json")
+    if not os.path.exists(path):
+        return
+    with open(path) as f:
+        saved = json.load(f)
+    now = spec.to_dict()
+    for key in now:
+        if key in ("methods", "training_seeds"):
+            continue
+        if saved.get(key) != now[key]:
+            raise ConfigError(f"{out!r} holds grid {saved.get('name')!r} run with {key} = {saved.get(key)!r}; "
+                              f"this spec says {now[key]!r}. Use another --out")
+    for label, method in saved.get("methods", {}).items():
+        if label in now["methods"] and now["methods"][label] != method:
+            raise ConfigError(f"{out!r}: method '{label}' ran with another config; give the new one a new label")
+
+
+def rows(spec: GridSpec, out: str) -> List[Dict]:
+    """One row per evaluated run."""
+    table = []
+    for label, m in spec.methods.items():
+        for seed in spec.training_seeds:
+            summary = _evaluated(run_dir(out, label, seed))
+            if summary is None:
+                continue
+            error = summary["final_error_deg"]
+            row = {"label": label, "method": m.method, "reward": m.reward, "seed": seed,
+                   "env_steps": summary["training_iterations"], "training_wall_s": summary["training_wall_s"],
+                   "device": summary["device"], "backend": summary["backend"],
+                   "training_tflops": summary["training_tflops"],
+                   "segments": (summary.get("training_plan") or {}).get("segments", 1),
+                   "mean_error_deg": error["mean"], "median_error_deg": error["median"],
+                   "p95_error_deg": error["p95"], "accuracy_pct": summary["accuracy_pct"],
+                   "converged_pct": 100.0 * summary["converged_fraction"],
+                   "eval_envs": spec.eval_envs, "eval_seed": spec.eval_seed}
+            for shape, block in summary.get("per_shape", {}).items():
+                row[f"{shape}_mean_error_deg"] = block["final_error_deg"]["mean"]
+            table.append(row)
+    return table
+
+
+def write_tables(spec: GridSpec, out: str):
+    """runs.csv, summary.md and curves.png from the evaluated runs; returns the runs frame."""
+    import pandas as pd
+    frame = pd.DataFrame(rows(spec, out))
+    frame.to_csv(os.path.join(out, "runs.csv"), index=False)
+    lines = [f"# {spec.name}", "",
+             f"{spec.task} task, {spec.shape} shapes, case {spec.case} at {spec.deviation:g}, backend "
+             f"{spec.backend}; judged at {spec.eval_iterations:,} iterations on {spec.eval_envs} envs "
+             f"(evaluation seed {spec.eval_seed}), tolerance {spec.tolerance_deg:g} deg. Mean final error is "
+             "the mean over envs, then over training seeds (min-max across seeds in brackets).", "",
+             "| label | method | reward | seeds | env steps per run | training wall s per run | machine | "
+             "TFLOPs per run | mean final error (deg) | median (deg) | accuracy | converged |",
+             "| --- | --- | --- | ---: | ---: | ---: | --- | ---: | --- | ---: | ---: | ---: |"]
+    if len(frame):
+        for label, group in frame.groupby("label", sort=False):
+            lines.append(
+                f"| {label} | {group.method.iloc[0]} | {group.reward.iloc[0]} | {len(group)} | "
+                f"{group.env_steps.mean():,.0f} | {group.training_wall_s.mean():,.0f} | {group.device.iloc[0]} "
+                f"({group.backend.iloc[0]}) | {group.training_tflops.mean():.3g} | "
+                f"{group.mean_error_deg.mean():.2f} [{group.mean_error_deg.min():.2f}-{group.mean_error_deg.max():.2f}] | "
+                f"{group.median_error_deg.mean():.2f} | {group.accuracy_pct.mean():.1f}% | "
+                f"{group.converged_pct.mean():.1f}% |")
+    with open(os.path.join(out, "summary.md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    plot_curves(spec, out)
+    return frame
+
+
+def plot_curves(spec: GridSpec, out: str) -> Optional[str]:
+    """curves.png: brax's evaluation episodes during training (mean |error| per step), per label."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    curves = {}
+    for label in spec.methods:
+        for seed in spec.training_seeds:
+            summary = _read_any(run_dir(out, label, seed))
+            if summary and summary.get("training_curve"):
+                curves.setdefault(label, []).append((seed, summary))
+    if not curves:
+        return None
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.4), squeeze=False, sharey=True)
+    for ax, (label, runs) in zip(axes[0], curves.items()):
+        for seed, summary in runs:
+            length = summary["config"]["hyperparameters"].get("episode_length", spec.eval_iterations)
+            points = [p for p in summary["training_curve"] if p["eval_summed_error_deg"] == p["eval_summed_error_deg"]]
+            ax.plot([p["env_steps"] / 1e6 for p in points], [p["eval_summed_error_deg"] / length for p in points],
+                    marker=".", label=f"seed {seed}")
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("env steps trained (M)")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0][0].set_ylabel("brax eval: mean |angle error| per step (deg)")
+    fig.suptitle(f"{spec.name}: training curves ({spec.backend})", fontsize=10)
+    fig.tight_layout()
+    path = os.path.join(out, "curves.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _read_any(path: str) -> Optional[dict]:
+    try:
+        with open(os.path.join(path, "summary.json")) as f:
+            return json.load(f)
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def cmd_rl_grid(args) -> int:
+    spec = load_spec(args.spec)   # a wrong field fails here, before anything compiles
+    from netaif_jax import runtime
+    runtime.configure()
+    frame = run(spec, args.out, only=args.only)
+    with open(os.path.join(args.out, "summary.md")) as f:
+        print(f.read())
+    return 0 if len(frame) else 1
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("rl-grid", help="train and evaluate RL method configs x training seeds (resumable)")
+    p.add_argument("--spec", required=True, help="grid spec, JSON or YAML (baselines/grid.py GridSpec)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--only", nargs="*", default=None, metavar="LABEL", help="run only these labels")
+    p.set_defaults(func=cmd_rl_grid)
