@@ -18,12 +18,21 @@ from typing import Dict, Optional, Sequence
 from baselines.cli import METHODS, _write_summary
 
 
+def _merged(base: Dict, overrides: Dict) -> Dict:
+    """`base` with `overrides` laid over it, recursing into nested dicts."""
+    out = dict(base)
+    for key, value in overrides.items():
+        out[key] = _merged(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
+    return out
+
+
 def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = "default", deviation: float = 0.0,
           timesteps: int = 2_000_000, envs: int = 256, episode_length: int = 0, eval_envs: int = 12,
           eval_iterations: int = 1000, eval_cases: Sequence[str] = (), eval_deviation: Optional[float] = None,
           tolerance_deg: float = 0.5, seed: int = 0, overrides: Optional[Dict] = None, out: str = "runs/baseline",
           progress_log: bool = True, reward: str = "dense", backend: str = "auto", segment_steps: int = 0,
-          eval_seed: Optional[int] = None) -> dict:
+          eval_seed: Optional[int] = None, env_overrides: Optional[Dict] = None,
+          train_env_overrides: Optional[Dict] = None) -> dict:
     """Trains `method` (ppo, sac, sac-noise, sac-her, sac-her-noise; pd needs no training) on the
     valve env, checkpoints the policy, evaluates it, writes OUT/summary.json and returns it.
 
@@ -36,6 +45,10 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     OUT/policy_checkpoint; run again with the same arguments to resume after the last one
     (baselines/resumable.py; 0: one segment). eval_seed: the evaluation envs' PRNG seed
     (default seed + 1); keep the seeds a search tuned on apart from those a report uses.
+    env_overrides: a partial ValveConfig dict merged over the rest (e.g. {"shaping":
+    {"grip_cost_per_m": 50}}), for the training and the evaluation alike. train_env_overrides:
+    the same, for training only (e.g. {"target_spread_deg": 30}: goal randomization); the
+    evaluation keeps the judged env.
     The evaluation does not read the reward: every method is judged on the final angle error.
     """
     eval_cases = list(eval_cases)
@@ -50,6 +63,8 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
         check_choice("eval_cases", eval_case, CASES)
     env_config = ValveConfig(task=task, shape="mixed" if shape == "all" else shape,
                              case=case, deviation=deviation, reward=reward, backend=backend)
+    if env_overrides:
+        env_config = ValveConfig.from_dict(_merged(env_config.to_dict(), env_overrides))  # names a bad field
     from netaif_jax import runtime
     runtime.configure()
     import jax
@@ -75,6 +90,9 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
         plan = rl.training_plan(method, rl.hyperparameters(method, rl_overrides))  # too small: fails here
         resumable.segment_plan(method, rl.hyperparameters(method, rl_overrides), segment_steps)  # and so does a segment
     env = env_registry.make("valve", env_config)
+    train_env_config = (ValveConfig.from_dict(_merged(env_config.to_dict(), train_env_overrides))
+                        if train_env_overrides else env_config)
+    train_env = env_registry.make("valve", train_env_config) if train_env_overrides else env
     os.makedirs(out, exist_ok=True)
     law = ControlLawConfig()
     hyper, training_iterations, wall_train, model_bytes = {}, 0, 0.0, 0
@@ -99,7 +117,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
 
         from baselines import resumable
         make_policy, params, hyper, wall_train, curve, segments = resumable.train(
-            method, env, seed, rl_overrides, out, segment_steps, progress,
+            method, train_env, seed, rl_overrides, out, segment_steps, progress,
             log=lambda text: print(text, file=sys.stderr, flush=True) if progress_log else None)
         # What brax trained, by its own count (summed over segments), not what was asked for:
         # brax rounds num_timesteps up to whole iterations per evaluation epoch.
@@ -124,6 +142,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
         flops = models.training_flops(method, {**hyper, "num_timesteps": training_iterations},
                                       env.observation_size, env.action_size)
     summary = {"method": method, "config": {"env": env_config.to_dict(), "hyperparameters": hyper,
+                                            "train_env": train_env_config.to_dict(),
                                                   "seed": seed, "eval_seed": eval_seed, "eval_envs": eval_envs,
                                                   "segment_steps": segment_steps,
                                                   "eval_iterations": eval_iterations,

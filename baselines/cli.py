@@ -22,7 +22,9 @@ def cmd_baseline(args) -> int:
                     eval_envs=args.eval_envs, eval_iterations=args.eval_iterations, eval_cases=args.eval_cases,
                     eval_deviation=args.eval_deviation, tolerance_deg=args.tolerance_deg, seed=args.seed,
                     overrides=overrides, out=args.out, reward=args.reward, backend=args.backend,
-                    segment_steps=args.segment_steps, eval_seed=args.eval_seed)
+                    segment_steps=args.segment_steps, eval_seed=args.eval_seed,
+                    env_overrides=_dotted(args.env_set or []),
+                    train_env_overrides=_dotted(args.train_env_set or []))
     from netaif_jax.cli_run import format_rows
     print(format_rows(summary))
     for case, block in summary["per_case"].items():
@@ -34,6 +36,22 @@ def cmd_baseline(args) -> int:
         print(f"training: {summary['training_iterations']:,} env steps, {flops['tflops']:.3g} TFLOPs (XLA "
               f"estimate, learner only), {summary['model_bytes']:,} model bytes, {summary['training_wall_s']:.0f} s")
     return 0
+
+
+def _dotted(pairs) -> dict:
+    """["shaping.grip_cost_per_m=50", ...] -> {"shaping": {"grip_cost_per_m": 50}} (JSON values)."""
+    out: dict = {}
+    for pair in pairs:
+        key, value = pair.split("=", 1)
+        *parents, leaf = key.split(".")
+        node = out
+        for name in parents:
+            node = node.setdefault(name, {})
+        try:
+            node[leaf] = json.loads(value)
+        except json.JSONDecodeError:
+            node[leaf] = value
+    return out
 
 
 def _write_summary(out: str, summary: dict) -> None:
@@ -71,6 +89,10 @@ def add_commands(sub) -> None:
     p.add_argument("--segment-steps", dest="segment_steps", type=int, default=0,
                    help="train in segments of this many env steps, checkpointing each; the same command "
                         "resumes after the last finished segment (0: one segment)")
+    p.add_argument("--env-set", dest="env_set", action="append", metavar="FIELD=VALUE",
+                   help="env config override, dotted (e.g. shaping.grip_cost_per_m=50), for training and evaluation")
+    p.add_argument("--train-env-set", dest="train_env_set", action="append", metavar="FIELD=VALUE",
+                   help="env config override for training only (e.g. target_spread_deg=30: goal randomization)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="brax trainer override (JSON values, "
                    "e.g. network={\"value_hidden_layer_sizes\":[128,128]})")
     p.add_argument("--out", default="runs/baseline")

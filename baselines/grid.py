@@ -40,6 +40,8 @@ class MethodSpec:
     episode_length: int = 0          # 0: the evaluation's iterations (the judged horizon)
     reward: str = "dense"
     set: Dict = dataclasses.field(default_factory=dict)
+    env: Dict = dataclasses.field(default_factory=dict)   # partial ValveConfig, e.g. {"shaping": {...}}
+    train_env: Dict = dataclasses.field(default_factory=dict)   # the same, training only (goal spread)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +86,15 @@ class GridSpec:
                          f"{', '.join(sorted(method_fields))}")
             if "method" not in entry or "timesteps" not in entry:
                 fail(f"methods.{label}", entry, "needs 'method' and 'timesteps'")
-            spec = MethodSpec(**{**entry, "set": dict(entry.get("set", {}))})
+            spec = MethodSpec(**{**entry, "set": dict(entry.get("set", {})), "env": dict(entry.get("env", {})),
+                                 "train_env": dict(entry.get("train_env", {}))})
+            for part in ("env", "train_env"):
+                from baselines.api import _merged
+                from envs.valve.config import ValveConfig
+                try:
+                    ValveConfig.from_dict(_merged(ValveConfig().to_dict(), getattr(spec, part)))
+                except ConfigError as error:
+                    raise ConfigError(f"methods.{label}.{part}: {error}") from None
             check_choice(f"methods.{label}.method", spec.method, RL_METHODS)
             check_choice(f"methods.{label}.reward", spec.reward, REWARDS)
             check_positive_int(f"methods.{label}.timesteps", spec.timesteps)
@@ -161,7 +171,8 @@ def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None) ->
               timesteps=m.timesteps, envs=m.envs, episode_length=m.episode_length, eval_envs=spec.eval_envs,
               eval_iterations=spec.eval_iterations, tolerance_deg=spec.tolerance_deg, seed=seed,
               overrides=dict(m.set), out=path, reward=m.reward, backend=spec.backend,
-              segment_steps=m.segment_steps, eval_seed=spec.eval_seed)
+              segment_steps=m.segment_steps, eval_seed=spec.eval_seed, env_overrides=dict(m.env),
+              train_env_overrides=dict(m.train_env))
         log(f"[{spec.name}] {label} seed {seed}: {time.perf_counter() - start:.0f} s")
         write_tables(spec, out)
     return write_tables(spec, out)

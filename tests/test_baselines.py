@@ -25,30 +25,40 @@ def test_compat_shim_provides_device_put_replicated():
     assert compat.install() is False  # idempotent: already there now
 
 
+TINY_PPO = ["baseline", "ppo", "--shape", "mixed", "--case", "A", "--deviation", "0.75",
+            "--timesteps", "2000", "--segment-steps", "1000", "--envs", "4", "--episode-length", "50",
+            "--reward", "shaped", "--set", "unroll_length=5", "--set", "batch_size=4", "--set", "num_minibatches=2",
+            "--set", "num_updates_per_batch=1", "--set", "num_evals=1", "--set", "num_eval_envs=4",
+            "--set", 'network={"value_hidden_layer_sizes": [16, 16], "init_noise_std": 0.5}',
+            "--eval-envs", "3", "--eval-iterations", "20", "--eval-cases", "B", "C"]
+
+
 def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness(tmp_path, capsys):
-    """`netaif baseline ppo` on a tiny batch: brax's real trainer, the policy checkpoint,
-    the shared harness under the training case and two others, and the FLOP estimate; then
-    the checkpoint reloads into a policy that reproduces the summary's errors exactly."""
+    """`netaif baseline ppo` on a tiny batch, in two segments: brax's real trainer, the policy
+    checkpoint, the shared harness under the training case and two others, and the FLOP
+    estimate; then the checkpoint reloads into a policy that reproduces the summary's errors
+    exactly. Last, a run stopped after its first segment resumes to the same parameters, bit
+    for bit, as the uninterrupted one."""
     import json
+    import shutil
     from baselines import models
-    from netaif_jax import cli
+    from netaif_jax import checkpoint, cli
     out = tmp_path / "ppo"
     # num_evals=1: brax evaluates once, after training. With 2 it also evaluates before training
     # and compiles its eval unroll a second time (measured: +28-50 s of a cold 2-core run).
     # reward "shaped" here, "dense" in the SAC test, "sparse" with HER (slow set): each option trains.
-    code = cli.main(["baseline", "ppo", "--shape", "mixed", "--case", "A", "--deviation", "0.75",
-                     "--timesteps", "2000", "--envs", "4", "--episode-length", "50", "--reward", "shaped",
-                     "--set", "unroll_length=5", "--set", "batch_size=4", "--set", "num_minibatches=2",
-                     "--set", "num_updates_per_batch=1", "--set", "num_evals=1", "--set", "num_eval_envs=4",
-                     "--eval-envs", "3", "--eval-iterations", "20", "--eval-cases", "B", "C",
-                     "--out", str(out)])
+    code = cli.main(TINY_PPO + ["--out", str(out)])
     assert code == 0
+    err = capsys.readouterr().err
     steps = [int(line.split("steps")[1].split()[0].replace(",", ""))
-             for line in capsys.readouterr().err.splitlines() if line.startswith("[ppo] steps")]
-    assert steps and steps[-1] >= 2000                 # it really stepped the env that far
+             for line in err.splitlines() if line.startswith("[ppo] steps")]
+    assert steps == [1000, 2000]                       # one evaluation per segment, brax's counts summed
+    assert "segment 2/2 done" in err
     summary = json.loads((out / "summary.json").read_text())
     # training_iterations is brax's own count of what it trained (its last progress step).
     assert summary["training_iterations"] == steps[-1] == summary["training_plan"]["env_steps"] == 2000
+    assert summary["training_plan"]["segments"] == 2
+    assert summary["config"]["hyperparameters"]["network"]["value_hidden_layer_sizes"] == [16, 16]
     assert summary["model_bytes"] > 10_000
     assert 0 < summary["training_tflops"] < 0.1        # 2,000 steps, ~100 small updates: GFLOPs, not TFLOPs
     assert set(summary["per_case"]) == {"B", "C"} and set(summary["per_shape"]) == set(SHAPES)
@@ -65,6 +75,26 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     assert sorted(result["shape_id"].tolist()) == [0, 1, 2]
     reloaded = evaluate.summary(result, config.target_deg)
     assert reloaded["final_error_deg"] == summary["final_error_deg"]
+
+    # A stop after segment 1: keep only its checkpoint, then run the same command again.
+    stopped = tmp_path / "stopped"
+    shutil.copytree(out, stopped)
+    shutil.rmtree(stopped / "policy_checkpoint" / "2000")
+    (stopped / "summary.json").unlink()
+    assert cli.main(TINY_PPO + ["--out", str(stopped)]) == 0
+    err = capsys.readouterr().err
+    assert "resuming after segment 1 of 2 (1,000 env steps)" in err and "segment 2/2 done" in err
+    template = models.params_template("ppo", env.observation_size, env.action_size, True,
+                                      summary["config"]["hyperparameters"]["network"])
+    straight, _ = checkpoint.restore_policy(str(out / "policy_checkpoint"), template)
+    resumed, record = checkpoint.restore_policy(str(stopped / "policy_checkpoint"), template)
+    assert record["step"] == 2000 and record["segments_done"] == 2
+    for a, b in zip(jax.tree_util.tree_leaves(straight), jax.tree_util.tree_leaves(resumed)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert json.loads((stopped / "summary.json").read_text())["final_error_deg"] == summary["final_error_deg"]
+    # Resuming under another config is refused, naming what differs.
+    assert cli.main(TINY_PPO + ["--set", "learning_rate=0.01", "--out", str(stopped)]) == 2
+    assert "learning_rate" in capsys.readouterr().err
 
 
 def test_training_plan_follows_brax_rounding_up_to_whole_iterations():

@@ -304,6 +304,7 @@ def test_case_c_lowers_friction_uniformly(turn_env, deviation, friction):
     (lambda: ValveConfig().replace(**{"physics.friction": -1}), "physics.friction", "> 0.0"),
     (lambda: ValveConfig(deviation=1.5), "deviation", "<= 1.0"),
     (lambda: ValveConfig(target_deg=0), "target_deg", "> 0.0"),
+    (lambda: ValveConfig(target_spread_deg=-5), "target_spread_deg", ">= 0.0"),
     (lambda: ValveConfig(case="D"), "case", "allowed"),
     (lambda: ValveConfig(task="reach"), "task", "allowed"),
     (lambda: ValveConfig().replace(**{"scene.physics_preset": "fastest"}), "scene.physics_preset", "allowed"),
@@ -555,3 +556,23 @@ def test_the_drift_bound_fails_a_solver_with_too_few_iterations():
     drift, _ = _held_drift(**{"scene.physics_preset": "custom", "scene.solver_iterations": 3,
                               "scene.ls_iterations": 3})
     assert drift[SHAPES.index("circle")] > DRIFT_BOUND_DEG, dict(zip(SHAPES, drift))
+
+
+def test_goal_spread_draws_each_reset_goal_in_its_band_and_is_off_by_default():
+    """target_spread_deg (an RL training option): each reset's goal magnitude is drawn from
+    target_deg +- spread in the config's direction; without it every reset has the fixed goal
+    (eager native resets: no compile)."""
+    keys = jax.random.split(jax.random.PRNGKey(0), 6)
+    fixed_env = envs.make("valve", ValveConfig(backend="mujoco"))
+    spread_env = envs.make("valve", ValveConfig(backend="mujoco", target_spread_deg=30.0))
+    goal = observation_slice("target_angle_rad")
+    fixed, drawn = [], []
+    for key in keys:
+        state = fixed_env.reset_with(fixed_env.sys, key)
+        fixed.append(float(state.info["target_angle_rad"]))
+        state = spread_env.reset_with(spread_env.sys, key)
+        drawn.append(math.degrees(float(state.info["target_angle_rad"])))
+        assert float(state.obs[goal][0]) == pytest.approx(math.radians(drawn[-1]), abs=1e-6)
+        assert float(state.info["angle_error_deg"]) == pytest.approx(drawn[-1], abs=1e-3)  # valve starts at 0
+    assert fixed == [pytest.approx(-math.radians(45.0))] * len(keys)
+    assert len(set(drawn)) == len(keys) and all(-75.0 <= d <= -15.0 for d in drawn), drawn

@@ -214,6 +214,11 @@ class ValveConfig:
     shape: str = "square"                  # one of SHAPES, or "mixed" to cycle all three across the batch
     target_deg: float = 45.0               # magnitude of the goal rotation
     direction: str = "clockwise"           # seen from above, looking down the valve axis
+    # Goal randomization (an RL training option; 0 everywhere else): each reset draws the goal's
+    # magnitude uniformly from target_deg +- target_spread_deg, clipped to [1, 179] deg, in
+    # `direction`. A goal-conditioned policy then sees states near many goals in one episode
+    # count, not only near the one it is judged on.
+    target_spread_deg: float = 0.0
     case: str = "default"                  # "default", "A" (all physics random), "B" (motor torque), "C" (less friction)
     deviation: float = 0.0                 # fraction of the default each case deviates by (0.75 in Tables 3-4)
     episode_length: int = 1000             # control steps before a time-out
@@ -236,6 +241,7 @@ class ValveConfig:
         check_choice("shape", self.shape, SHAPE_CHOICES)
         check_range("target_deg", self.target_deg, 0.0, 180.0, low_inclusive=False)
         check_choice("direction", self.direction, DIRECTIONS)
+        check_range("target_spread_deg", self.target_spread_deg, 0.0, 90.0)
         check_choice("case", self.case, CASES)
         check_range("deviation", self.deviation, 0.0, 1.0)
         check_positive_int("episode_length", self.episode_length)

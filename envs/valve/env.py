@@ -164,11 +164,16 @@ class ValveEnv(Env):
         data = self.physics.make_data(model, qpos, ctrl, jnp.asarray(self.mj_model.body_pos[None, base]),
                                       jnp.asarray(self.mj_model.body_quat[None, base]))
         rng, obs_key = jax.random.split(rng)
+        target = jnp.asarray(cfg.target_angle_rad, dtype=jnp.float32)
+        if cfg.target_spread_deg > 0:  # static: the fixed goal's program is unchanged
+            rng, goal_key = jax.random.split(rng)
+            magnitude = cfg.target_deg + cfg.target_spread_deg * jax.random.uniform(goal_key, (), minval=-1.0, maxval=1.0)
+            target = jnp.sign(target) * jnp.radians(jnp.clip(magnitude, 1.0, 179.0))
         info = {
             "rng": rng,
             "time_s": jnp.zeros(()),
             "shape_id": self.shape_id(model),
-            "target_angle_rad": jnp.asarray(cfg.target_angle_rad, dtype=jnp.float32),
+            "target_angle_rad": target,
             "failed": jnp.zeros(()),
             "motion": perturbation.init_motion(),
             "previous_action": jnp.zeros(ACTION_SIZE),
