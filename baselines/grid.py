@@ -155,8 +155,11 @@ def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None) ->
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
     os.makedirs(out, exist_ok=True)
     _check_same_spec(spec, out)
-    with open(os.path.join(out, "spec.json"), "w") as f:
+    # Atomic (several `--only` processes may share one grid folder): a reader never sees half a file.
+    path = os.path.join(out, "spec.json")
+    with open(f"{path}.{os.getpid()}.tmp", "w") as f:
         json.dump(spec.to_dict(), f, indent=2, sort_keys=True)
+    os.replace(f"{path}.{os.getpid()}.tmp", path)
     labels = [label for label in spec.methods if not only or label in only]
     jobs = [(label, seed) for label in labels for seed in spec.training_seeds]
     bar = tqdm(jobs, desc=f"{spec.name} runs", unit="run", file=sys.stderr)
@@ -225,7 +228,9 @@ def write_tables(spec: GridSpec, out: str):
     """runs.csv, summary.md and curves.png from the evaluated runs; returns the runs frame."""
     import pandas as pd
     frame = pd.DataFrame(rows(spec, out))
-    frame.to_csv(os.path.join(out, "runs.csv"), index=False)
+    tmp = f".{os.getpid()}.tmp"
+    frame.to_csv(os.path.join(out, "runs.csv" + tmp), index=False)
+    os.replace(os.path.join(out, "runs.csv" + tmp), os.path.join(out, "runs.csv"))
     lines = [f"# {spec.name}", "",
              f"{spec.task} task, {spec.shape} shapes, case {spec.case} at {spec.deviation:g}, backend "
              f"{spec.backend}; judged at {spec.eval_iterations:,} iterations on {spec.eval_envs} envs "
@@ -243,8 +248,9 @@ def write_tables(spec: GridSpec, out: str):
                 f"{group.mean_error_deg.mean():.2f} [{group.mean_error_deg.min():.2f}-{group.mean_error_deg.max():.2f}] | "
                 f"{group.median_error_deg.mean():.2f} | {group.accuracy_pct.mean():.1f}% | "
                 f"{group.converged_pct.mean():.1f}% |")
-    with open(os.path.join(out, "summary.md"), "w") as f:
+    with open(os.path.join(out, "summary.md" + tmp), "w") as f:
         f.write("\n".join(lines) + "\n")
+    os.replace(os.path.join(out, "summary.md" + tmp), os.path.join(out, "summary.md"))
     plot_curves(spec, out)
     return frame
 
@@ -278,7 +284,8 @@ def plot_curves(spec: GridSpec, out: str) -> Optional[str]:
     fig.suptitle(f"{spec.name}: training curves ({spec.backend})", fontsize=10)
     fig.tight_layout()
     path = os.path.join(out, "curves.png")
-    fig.savefig(path, dpi=110)
+    fig.savefig(f"{path}.{os.getpid()}.png", dpi=110)
+    os.replace(f"{path}.{os.getpid()}.png", path)
     plt.close(fig)
     return path
 

@@ -576,3 +576,7 @@ def test_goal_spread_draws_each_reset_goal_in_its_band_and_is_off_by_default():
         assert float(state.info["angle_error_deg"]) == pytest.approx(drawn[-1], abs=1e-3)  # valve starts at 0
     assert fixed == [pytest.approx(-math.radians(45.0))] * len(keys)
     assert len(set(drawn)) == len(keys) and all(-75.0 <= d <= -15.0 for d in drawn), drawn
+    both_env = envs.make("valve", ValveConfig(backend="mujoco", target_random_direction=True))
+    signs = {math.copysign(1.0, float(both_env.reset_with(both_env.sys, k).info["target_angle_rad"]))
+             for k in jax.random.split(jax.random.PRNGKey(1), 12)}
+    assert signs == {-1.0, 1.0}

@@ -219,6 +219,9 @@ class ValveConfig:
     # `direction`. A goal-conditioned policy then sees states near many goals in one episode
     # count, not only near the one it is judged on.
     target_spread_deg: float = 0.0
+    # Also draw the goal's direction (clockwise or counterclockwise, even odds) at each reset:
+    # the initial error then has either sign, so a policy must read the error's sign to turn.
+    target_random_direction: bool = False
     case: str = "default"                  # "default", "A" (all physics random), "B" (motor torque), "C" (less friction)
     deviation: float = 0.0                 # fraction of the default each case deviates by (0.75 in Tables 3-4)
     episode_length: int = 1000             # control steps before a time-out
@@ -242,6 +245,8 @@ class ValveConfig:
         check_range("target_deg", self.target_deg, 0.0, 180.0, low_inclusive=False)
         check_choice("direction", self.direction, DIRECTIONS)
         check_range("target_spread_deg", self.target_spread_deg, 0.0, 90.0)
+        if not isinstance(self.target_random_direction, bool):
+            fail("target_random_direction", self.target_random_direction, "must be true or false")
         check_choice("case", self.case, CASES)
         check_range("deviation", self.deviation, 0.0, 1.0)
         check_positive_int("episode_length", self.episode_length)

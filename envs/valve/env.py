@@ -165,10 +165,11 @@ class ValveEnv(Env):
                                       jnp.asarray(self.mj_model.body_quat[None, base]))
         rng, obs_key = jax.random.split(rng)
         target = jnp.asarray(cfg.target_angle_rad, dtype=jnp.float32)
-        if cfg.target_spread_deg > 0:  # static: the fixed goal's program is unchanged
-            rng, goal_key = jax.random.split(rng)
+        if cfg.target_spread_deg > 0 or cfg.target_random_direction:  # static: the fixed goal's program is unchanged
+            rng, goal_key, sign_key = jax.random.split(rng, 3)
             magnitude = cfg.target_deg + cfg.target_spread_deg * jax.random.uniform(goal_key, (), minval=-1.0, maxval=1.0)
-            target = jnp.sign(target) * jnp.radians(jnp.clip(magnitude, 1.0, 179.0))
+            sign = jnp.where(jax.random.bernoulli(sign_key), -1.0, 1.0) if cfg.target_random_direction else jnp.sign(target)
+            target = sign * jnp.radians(jnp.clip(magnitude, 1.0, 179.0))
         info = {
             "rng": rng,
             "time_s": jnp.zeros(()),
