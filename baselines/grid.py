@@ -148,8 +148,11 @@ def _evaluated(path: str) -> Optional[dict]:
     return summary if summary.get("evaluated") else None
 
 
-def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None) -> "object":
-    """Trains and evaluates every (label, seed) not yet evaluated; returns the runs table."""
+def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None,
+        seeds: Optional[List[int]] = None) -> "object":
+    """Trains and evaluates every (label, seed) not yet evaluated; returns the runs table.
+
+    only / seeds: restrict to these labels / training seeds (parallel processes on one folder)."""
     from tqdm import tqdm
     from baselines.api import train
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
@@ -161,7 +164,13 @@ def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None) ->
         json.dump(spec.to_dict(), f, indent=2, sort_keys=True)
     os.replace(f"{path}.{os.getpid()}.tmp", path)
     labels = [label for label in spec.methods if not only or label in only]
-    jobs = [(label, seed) for label in labels for seed in spec.training_seeds]
+    for seed in seeds or []:
+        if seed not in spec.training_seeds:
+            fail("seeds", seed, f"is not one of the spec's training_seeds {list(spec.training_seeds)}")
+    for label in only or []:
+        if label not in spec.methods:
+            fail("only", label, f"is not a label of the spec; labels: {', '.join(spec.methods)}")
+    jobs = [(label, seed) for label in labels for seed in spec.training_seeds if not seeds or seed in seeds]
     bar = tqdm(jobs, desc=f"{spec.name} runs", unit="run", file=sys.stderr)
     for label, seed in bar:
         path = run_dir(out, label, seed)
@@ -302,7 +311,7 @@ def cmd_rl_grid(args) -> int:
     spec = load_spec(args.spec)   # a wrong field fails here, before anything compiles
     from netaif_jax import runtime
     runtime.configure()
-    frame = run(spec, args.out, only=args.only)
+    frame = run(spec, args.out, only=args.only, seeds=args.seeds)
     with open(os.path.join(args.out, "summary.md")) as f:
         print(f.read())
     return 0 if len(frame) else 1
@@ -313,4 +322,5 @@ def add_commands(sub) -> None:
     p.add_argument("--spec", required=True, help="grid spec, JSON or YAML (baselines/grid.py GridSpec)")
     p.add_argument("--out", required=True)
     p.add_argument("--only", nargs="*", default=None, metavar="LABEL", help="run only these labels")
+    p.add_argument("--seeds", nargs="*", type=int, default=None, metavar="SEED", help="run only these training seeds")
     p.set_defaults(func=cmd_rl_grid)

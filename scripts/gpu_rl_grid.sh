@@ -5,18 +5,22 @@
 # settings as `netaif rl-grid` here. Runs train in segments, so a run cut by the time limit
 # keeps its finished segments. With GPU_SPEC, that grid runs at the same time on the GPU (MJX;
 # JAX on the GPU) on the cores left over. Everything comes back as $OUT/grid.tgz.
-#   bash scripts/gpu_rl_grid.sh SPEC.json [LIMIT_S] [GPU_SPEC.json]
+#   [JOBS="label:seed ..."] bash scripts/gpu_rl_grid.sh SPEC.json [LIMIT_S] [GPU_SPEC.json]
+# JOBS: the (label, training seed) pairs to run, one process each (default: every label, all seeds).
 set -u
 source scripts/gpu_setup.sh > /dev/null
 export NETAIF_JAX_CACHE=/tmp/xla
 spec=$1; limit=${2:-480}; gpu_spec=${3:-}; grid="$OUT/grid"
 mkdir -p "$grid"
-labels=$(python3 -c "import json,sys; print(' '.join(json.load(open(sys.argv[1]))['methods']))" "$spec")
+jobs=${JOBS:-$(python3 -c "
+import json, sys; s = json.load(open(sys.argv[1]))
+print(' '.join(f'{m}:{t}' for m in s['methods'] for t in s.get('training_seeds', [0, 1, 2])))" "$spec")}
 i=0
-for label in $labels; do
+for job in $jobs; do
+  label=${job%%:*}; seed=${job#*:}
   cores="$((2 * i)),$((2 * i + 1))"
   JAX_PLATFORMS=cpu taskset -c "$cores" timeout "$limit" python3 -m netaif_jax.cli rl-grid --spec "$spec" \
-    --out "$grid" --only "$label" > "$OUT/$label.log" 2>&1 &
+    --out "$grid" --only "$label" --seeds "$seed" > "$OUT/${label}_seed$seed.log" 2>&1 &
   i=$((i + 1))
 done
 if [ -n "$gpu_spec" ]; then
