@@ -159,6 +159,9 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
                "model_bytes": model_bytes,
                "training_wall_s": wall_train,
                "device": jax.devices()[0].device_kind,
+               # Where it trained: a resumed run may have trained its segments on several machines.
+               "machine": "; ".join(dict.fromkeys([p["machine"] for p in curve if p.get("machine")]
+                                                  or [runtime.machine()])),
                "backend": env_config.backend,
                "evaluated": False}
     _write_summary(out, summary)  # the trained policy is usable even if evaluation is cut short

@@ -220,7 +220,8 @@ def rows(spec: GridSpec, out: str) -> List[Dict]:
             error = summary["final_error_deg"]
             row = {"label": label, "method": m.method, "reward": m.reward, "seed": seed,
                    "env_steps": summary["training_iterations"], "training_wall_s": summary["training_wall_s"],
-                   "device": summary["device"], "backend": summary["backend"],
+                   "device": summary["device"], "machine": summary.get("machine", summary["device"]),
+                   "backend": summary["backend"],
                    "training_tflops": summary["training_tflops"],
                    "segments": (summary.get("training_plan") or {}).get("segments", 1),
                    "mean_error_deg": error["mean"], "median_error_deg": error["median"],
@@ -252,7 +253,7 @@ def write_tables(spec: GridSpec, out: str):
         for label, group in frame.groupby("label", sort=False):
             lines.append(
                 f"| {label} | {group.method.iloc[0]} | {group.reward.iloc[0]} | {len(group)} | "
-                f"{group.env_steps.mean():,.0f} | {group.training_wall_s.mean():,.0f} | {group.device.iloc[0]} "
+                f"{group.env_steps.mean():,.0f} | {group.training_wall_s.mean():,.0f} | {group.machine.iloc[0]} "
                 f"({group.backend.iloc[0]}) | {group.training_tflops.mean():.3g} | "
                 f"{group.mean_error_deg.mean():.2f} [{group.mean_error_deg.min():.2f}-{group.mean_error_deg.max():.2f}] | "
                 f"{group.median_error_deg.mean():.2f} | {group.accuracy_pct.mean():.1f}% | "

@@ -150,10 +150,15 @@ def _chain(segment_progress, progress, offset: int, curve: List[Dict]):
                       "eval_reward": float(metrics.get("eval/episode_reward", float("nan"))),
                       "eval_summed_error_deg": float(metrics.get("eval/episode_angle_error_deg", float("nan"))),
                       "training_env_steps_per_s": float(metrics.get("training/sps", float("nan"))),
-                      "time": time.time()})
+                      "time": time.time(), "machine": _machine()})
         if progress is not None:
             progress(total, metrics)
     return call
+
+
+def _machine() -> str:
+    from netaif_jax import runtime
+    return runtime.machine()
 
 
 def _restore_arguments(method: str, params, directory: str, env, hyper: Dict, segment: int) -> Dict:

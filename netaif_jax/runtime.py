@@ -111,3 +111,21 @@ def initialize_distributed() -> tuple:
     timeout_s = int(os.environ.get("NETAIF_JAX_DISTRIBUTED_TIMEOUT_S", "300"))
     jax.distributed.initialize(initialization_timeout=timeout_s, **kwargs)
     return jax.process_index(), jax.process_count()
+
+
+def machine() -> str:
+    """What ran this process, in words: the accelerator's kind, or the CPU model and the cores
+    this process may use (its affinity), e.g. "AMD EPYC 9R14, 2 cores"."""
+    import os
+    import jax
+    device = jax.devices()[0]
+    if device.platform != "cpu":
+        return device.device_kind
+    model = "CPU"
+    try:
+        with open("/proc/cpuinfo") as f:
+            model = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), model)
+    except OSError:
+        pass
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return f"{model}, {cores} cores"
