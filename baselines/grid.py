@@ -175,9 +175,10 @@ def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None,
     for label, seed in bar:
         path = run_dir(out, label, seed)
         bar.set_postfix_str(f"{label} seed {seed}")
-        if _evaluated(path):
-            continue
         m = spec.methods[label]
+        done = _evaluated(path)
+        if done and int(done.get("requested_timesteps") or 0) >= m.timesteps:
+            continue   # evaluated; a raised `timesteps` resumes it from its last segment instead
         start = time.perf_counter()
         train(m.method, shape=spec.shape, task=spec.task, case=spec.case, deviation=spec.deviation,
               timesteps=m.timesteps, envs=m.envs, episode_length=m.episode_length, eval_envs=spec.eval_envs,
@@ -191,7 +192,8 @@ def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None,
 
 
 def _check_same_spec(spec: GridSpec, out: str) -> None:
-    """A grid folder holds one spec; labels may be added, a label's config may not change."""
+    """A grid folder holds one spec; labels may be added, a label's config may not change
+    (but its timesteps may grow: its runs then resume from their last segment)."""
     path = os.path.join(out, "spec.json")
     if not os.path.exists(path):
         return
@@ -205,6 +207,9 @@ def _check_same_spec(spec: GridSpec, out: str) -> None:
             raise ConfigError(f"{out!r} holds grid {saved.get('name')!r} run with {key} = {saved.get(key)!r}; "
                               f"this spec says {now[key]!r}. Use another --out")
     for label, method in saved.get("methods", {}).items():
+        grown = label in now["methods"] and now["methods"][label]["timesteps"] >= method["timesteps"]
+        if label in now["methods"] and grown:
+            method = dict(method, timesteps=now["methods"][label]["timesteps"])
         if label in now["methods"] and now["methods"][label] != method:
             raise ConfigError(f"{out!r}: method '{label}' ran with another config; give the new one a new label")
 

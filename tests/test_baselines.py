@@ -30,6 +30,7 @@ TINY_PPO = ["baseline", "ppo", "--shape", "mixed", "--case", "A", "--deviation",
             "--reward", "shaped", "--set", "unroll_length=5", "--set", "batch_size=4", "--set", "num_minibatches=2",
             "--set", "num_updates_per_batch=1", "--set", "num_evals=1", "--set", "num_eval_envs=4",
             "--set", 'network={"value_hidden_layer_sizes": [16, 16], "init_noise_std": 0.5}',
+            "--train-env-set", "target_spread_deg=20", "--train-env-set", "target_random_direction=true",
             "--eval-envs", "3", "--eval-iterations", "20", "--eval-cases", "B", "C"]
 
 
@@ -58,6 +59,9 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     # training_iterations is brax's own count of what it trained (its last progress step).
     assert summary["training_iterations"] == steps[-1] == summary["training_plan"]["env_steps"] == 2000
     assert summary["training_plan"]["segments"] == 2
+    # Goal randomization reached the training env only; the judged env keeps the fixed goal.
+    assert summary["config"]["train_env"]["target_random_direction"] is True
+    assert summary["config"]["env"]["target_spread_deg"] == 0.0 and not summary["config"]["env"]["target_random_direction"]
     assert summary["config"]["hyperparameters"]["network"]["value_hidden_layer_sizes"] == [16, 16]
     assert summary["model_bytes"] > 10_000
     assert 0 < summary["training_tflops"] < 0.1        # 2,000 steps, ~100 small updates: GFLOPs, not TFLOPs
@@ -76,25 +80,28 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     reloaded = evaluate.summary(result, config.target_deg)
     assert reloaded["final_error_deg"] == summary["final_error_deg"]
 
-    # A stop after segment 1: keep only its checkpoint, then run the same command again.
+    # A stop after segment 1: keep only its checkpoint, then train again into that folder
+    # (resumable.train, as the CLI does, without a second evaluation).
+    from baselines import resumable
     stopped = tmp_path / "stopped"
     shutil.copytree(out, stopped)
     shutil.rmtree(stopped / "policy_checkpoint" / "2000")
-    (stopped / "summary.json").unlink()
-    assert cli.main(TINY_PPO + ["--out", str(stopped)]) == 0
-    err = capsys.readouterr().err
-    assert "resuming after segment 1 of 2 (1,000 env steps)" in err and "segment 2/2 done" in err
+    overrides = {**summary["config"]["hyperparameters"], "num_timesteps": 2000}
+    logs = []
+    train_env = envs.make("valve", ValveConfig.from_dict(summary["config"]["train_env"]))
+    _, resumed, _, _, curve, _ = resumable.train("ppo", train_env, 0, overrides, str(stopped), segment_steps=1000,
+                                                 log=logs.append)
+    assert logs[0] == "[ppo] resuming after segment 1 of 2 (1,000 env steps)" and "segment 2/2 done" in logs[-1]
+    assert [p["env_steps"] for p in curve] == [1000, 2000]
     template = models.params_template("ppo", env.observation_size, env.action_size, True,
                                       summary["config"]["hyperparameters"]["network"])
-    straight, _ = checkpoint.restore_policy(str(out / "policy_checkpoint"), template)
-    resumed, record = checkpoint.restore_policy(str(stopped / "policy_checkpoint"), template)
+    straight, record = checkpoint.restore_policy(str(out / "policy_checkpoint"), template)
     assert record["step"] == 2000 and record["segments_done"] == 2
     for a, b in zip(jax.tree_util.tree_leaves(straight), jax.tree_util.tree_leaves(resumed)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    assert json.loads((stopped / "summary.json").read_text())["final_error_deg"] == summary["final_error_deg"]
-    # Resuming under another config is refused, naming what differs.
-    assert cli.main(TINY_PPO + ["--set", "learning_rate=0.01", "--out", str(stopped)]) == 2
-    assert "learning_rate" in capsys.readouterr().err
+    # Resuming under another config is refused before training, naming what differs.
+    with pytest.raises(Exception, match="learning_rate"):
+        resumable.train("ppo", train_env, 0, {**overrides, "learning_rate": 0.01}, str(stopped), segment_steps=1000)
 
 
 def test_training_plan_follows_brax_rounding_up_to_whole_iterations():

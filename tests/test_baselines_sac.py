@@ -64,3 +64,21 @@ def test_training_flop_estimate_counts_inference_and_updates(method, defaults):
     assert one["per_update_flops"] > 2 * samples * one["per_env_step_flops"]
     assert double["total_flops"] == pytest.approx(2 * one["total_flops"], rel=0.01)
     assert one["tflops"] == pytest.approx(one["total_flops"] / 1e12)
+
+
+@pytest.mark.slow  # two more SAC trainer calls (~1 CPU minute); the PPO resume is in the CI set
+def test_sac_trains_in_segments_through_brax_s_checkpoint_restore(env, tmp_path):
+    """baselines/resumable.py on SAC: segment 2 starts from segment 1's policy and normalizer
+    (brax's restore_checkpoint_path), each segment refills its buffer, and the env-step
+    counts add up to the plan."""
+    from baselines import resumable
+    from netaif_jax import checkpoint
+    overrides = {**TINY_SAC, "num_timesteps": 4096}
+    _, params, hyper, _, curve, plan = resumable.train("sac", env, 0, overrides, str(tmp_path), segment_steps=2048,
+                                                       log=lambda text: None)
+    assert plan["segments"] == 2 and [p["prefill_env_steps"] for p in plan["per_segment"]] == [256, 256]
+    assert curve[-1]["env_steps"] == plan["env_steps"] == checkpoint.latest_step(str(tmp_path / "policy_checkpoint"))
+    assert hyper["network"] == {} and not (tmp_path / "brax_sac_restore").exists()
+    first = curve[0]["env_steps"]
+    restored, record = checkpoint.restore_policy(str(tmp_path / "policy_checkpoint"), params)
+    assert record["segments_done"] == 2 and first == plan["per_segment"][0]["env_steps"]

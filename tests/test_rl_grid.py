@@ -76,3 +76,9 @@ def test_tables_average_training_seeds_and_a_changed_label_is_refused(tmp_path):
     added = json.loads(json.dumps(SPEC))
     added["methods"]["ppo_b"] = dict(SPEC["methods"]["ppo_a"])
     grid._check_same_spec(grid.GridSpec.from_dict(added), str(tmp_path))   # a new label may join
+    grown = json.loads(json.dumps(SPEC))
+    grown["methods"]["ppo_a"]["timesteps"] = 8000
+    grid._check_same_spec(grid.GridSpec.from_dict(grown), str(tmp_path))   # a budget may grow (runs resume)
+    grown["methods"]["ppo_a"]["timesteps"] = 2000
+    with pytest.raises(ConfigError, match="another config"):
+        grid._check_same_spec(grid.GridSpec.from_dict(grown), str(tmp_path))   # not shrink
