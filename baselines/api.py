@@ -89,9 +89,9 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
             fail("segment_steps", segment_steps, "must be 0 (one segment) or a positive number of env steps")
         plan = rl.training_plan(method, rl.hyperparameters(method, rl_overrides))  # too small: fails here
         resumable.segment_plan(method, rl.hyperparameters(method, rl_overrides), segment_steps)  # and so does a segment
-    env = env_registry.make("valve", env_config)
     train_env_config = (ValveConfig.from_dict(_merged(env_config.to_dict(), train_env_overrides))
-                        if train_env_overrides else env_config)
+                        if train_env_overrides else env_config)   # a bad field fails before any model is built
+    env = env_registry.make("valve", env_config)
     train_env = env_registry.make("valve", train_env_config) if train_env_overrides else env
     os.makedirs(out, exist_ok=True)
     law = ControlLawConfig()

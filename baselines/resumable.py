@@ -58,7 +58,13 @@ def segment_plan(method: str, hyper: Dict, segment_steps: int) -> Dict:
     plans = []
     for k in range(segments):
         asked = min(segment_steps, total - k * segment_steps)
-        plans.append(rl.training_plan(method, {**hyper, "num_timesteps": asked}))
+        try:
+            plans.append(rl.training_plan(method, {**hyper, "num_timesteps": asked}))
+        except ConfigError as error:
+            if segments == 1:
+                raise
+            raise ConfigError(f"config field 'segment_steps' = {segment_steps} is not allowed: segment {k + 1} of "
+                              f"{segments} asks brax for {asked:,} env steps, and {error}") from None
     return {"segments": segments, "segment_steps": segment_steps, "per_segment": plans,
             "env_steps": sum(p["env_steps"] for p in plans)}
 

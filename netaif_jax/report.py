@@ -172,8 +172,8 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
     # Tables 1-2
     md += ["## Tables 1-2: baselines against NetAIF (turn task, default case)", ""]
     md += ["| method | error paper | error measured (all shapes) | square | triangle | circle | training iterations "
-           "paper | measured | TFLOPs paper | measured | model size paper | measured |",
-           "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |"]
+           "paper | measured | TFLOPs paper | measured | model size paper | measured | training wall (machine) |",
+           "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | --- |"]
     flops_net = measured["flops_network_per_iteration"] or 0.0
     for method in methods:
         errors = _fig6_errors(table, method, "default", 0.0)
@@ -188,6 +188,8 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
             tf = summary.get("training_tflops")
             tflops_text = "not measured by `netaif baseline`" if tf is None else f"{tf:.3g}"
             size = f"{summary.get('model_bytes', 0):,} B"
+        wall = summary.get("training_wall_s")
+        wall_text = "none" if not wall else f"{wall:,.0f} s ({summary.get('machine', summary.get('device', '?'))})"
         key = {"SAC-HER": "SAC-HER"}.get(method, method)
         paper = PAPER_T2.get(key)
         p_err, p_it, p_tf, p_size = paper if paper else ("-", "-", "-", "-")
@@ -196,7 +198,7 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
             p_it, p_tf, p_size = PAPER_T1_COMMON["iterations"], PAPER_T1_COMMON["tflops"][method], PAPER_T1_COMMON["model"]
         md.append(f"| {method} | {p_err if isinstance(p_err, str) else f'{p_err:g}°'} | {cell_text(errors)} | "
                   + " | ".join(per_shape) + f" | {p_it if isinstance(p_it, str) else f'{p_it:.3g}'} | {iters:,} | "
-                  f"{p_tf if isinstance(p_tf, str) else f'{p_tf:g}'} | {tflops_text} | {p_size} | {size} |")
+                  f"{p_tf if isinstance(p_tf, str) else f'{p_tf:g}'} | {tflops_text} | {p_size} | {size} | {wall_text} |")
         if paper and method in ("NetAIF", "PPO"):
             m, lo, hi = mean_ci(errors)
             if not math.isnan(lo) and not (lo <= paper[0] <= hi):

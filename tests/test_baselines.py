@@ -121,6 +121,9 @@ def test_training_plan_follows_brax_rounding_up_to_whole_iterations():
     (["ppo", "--timesteps", "20000", "--envs", "16"], "163,840 env steps"),
     (["sac", "--timesteps", "5000", "--envs", "16"], "8,192 prefill env steps"),
     (["ppo", "--timesteps", "200000", "--envs", "300"], "must divide batch_size x num_minibatches"),
+    (["ppo", "--timesteps", "2000000", "--segment-steps", "1000", "--envs", "16"], "'segment_steps' = 1000"),
+    (["ppo", "--timesteps", "2000000", "--envs", "16", "--set", 'network={"value_layers": [8]}'], "'network.value_layers'"),
+    (["ppo", "--timesteps", "2000000", "--envs", "16", "--train-env-set", "target_spread_deg=-3"], "'target_spread_deg'"),
 ])
 def test_a_request_brax_would_round_far_up_is_refused_before_compiling(tmp_path, capsys, argv, needle):
     from netaif_jax import cli
