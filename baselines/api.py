@@ -160,7 +160,8 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
                "training_wall_s": wall_train,
                "device": jax.devices()[0].device_kind,
                # Where it trained: a resumed run may have trained its segments on several machines.
-               "machine": "; ".join(dict.fromkeys([p["machine"] for p in curve if p.get("machine")]
+               # (a curve point without one predates the field: "unrecorded").
+               "machine": "; ".join(dict.fromkeys([p.get("machine", "unrecorded") for p in curve if p["env_steps"] > 0]
                                                   or [runtime.machine()])),
                "backend": env_config.backend,
                "evaluated": False}
