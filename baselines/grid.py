@@ -295,7 +295,8 @@ def plot_curves(spec: GridSpec, out: str) -> Optional[str]:
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    axes[0][0].set_ylabel("brax eval: mean |angle error| per step (deg)")
+    # brax evaluates on the training env: with goal randomization, on the training goals.
+    axes[0][0].set_ylabel("brax eval (training env): mean |error| per step (deg)", fontsize=8)
     fig.suptitle(f"{spec.name}: training curves ({spec.backend})", fontsize=10)
     fig.tight_layout()
     path = os.path.join(out, "curves.png")

@@ -204,9 +204,12 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
             if not math.isnan(lo) and not (lo <= paper[0] <= hi):
                 notes.append(f"Table 2, {method}: the paper's mean error {paper[0]:g}° lies outside our 95% CI "
                              f"[{lo:.3g}°, {hi:.3g}°] (mean {m:.3g}°).")
-    md += ["", "Paper rows without a run here (SAC variants of Table 1, SAC/HER+SAC of Table 2) need "
-           "`--baselines` folders. The paper's rewards are not reproduced: our reward differs from its "
-           "FetchReach-based one, so rewards are not comparable.", ""]
+    missing = [m for m in ("PPO", "SAC", "SAC-HER", "SAC-NOISE", "SAC-HER-NOISE") if m not in methods]
+    md += [""] + ([f"Paper rows without a run here ({', '.join(missing)}) need `--baselines` folders. "]
+                  if missing else []) + [
+           "The paper's rewards are not reproduced: our reward differs from its FetchReach-based one, so "
+           "rewards are not comparable. SAC rows list the paper's Table 1 errors per shape (its SAC runs of "
+           "Table 2 are all shapes together: SAC 19.7°, SAC+HER 14.1°).", ""]
 
     # Tables 3-4
     md += ["## Table 3: PPO turn accuracy (deviation 0.75)", ""]
