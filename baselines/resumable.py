@@ -3,7 +3,9 @@
 A run of N env steps trains as ceil(N / segment_steps) calls of brax's trainer. Each call
 continues from the previous call's parameters through brax's own seams:
 - PPO: `restore_params` (normalizer, policy and value);
-- SAC: `restore_checkpoint_path` (normalizer and policy, in brax's checkpoint format).
+- SAC: `restore_checkpoint_path` (normalizer and policy, in brax's checkpoint format; saved
+  with a device axis, because brax 0.14.2 puts them into its replicated state unchanged and
+  fails on unreplicated arrays: its own save-then-restore does not run as it ships).
 
 After each segment, the parameters and a JSON record go into one orbax checkpoint
 (OUT/policy_checkpoint, step = env steps trained so far). The record holds the resolved
@@ -181,7 +183,14 @@ def _restore_arguments(method: str, params, directory: str, env, hyper: Dict, se
     config = sac_checkpoint.network_config(env.observation_size, env.action_size,
                                            bool(hyper.get("normalize_observations", True)),
                                            models.network_factory(method, hyper.get("network") or {}))
-    sac_checkpoint.save(path, segment, tuple(params), config)
+    # brax 0.14.2's SAC puts the restored arrays into its already-replicated training state
+    # unchanged (sac/train.py, restore_checkpoint_path), so they must carry the device axis:
+    # saved as [local devices, ...], one copy per device brax trains on.
+    import jax
+    import numpy as np
+    devices = jax.local_device_count()
+    replicated = jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[None], devices, axis=0), tuple(params))
+    sac_checkpoint.save(path, segment, replicated, config)
     return {"restore_checkpoint_path": os.path.join(path, f"{segment:012d}")}
 
 

@@ -83,3 +83,11 @@ def test_sac_trains_in_segments_through_brax_s_checkpoint_restore(env, tmp_path)
     first = curve[0]["env_steps"]
     restored, record = checkpoint.restore_policy(str(tmp_path / "policy_checkpoint"), params)
     assert record["segments_done"] == 2 and first == plan["per_segment"][0]["env_steps"]
+    # What segment 3 would restore: this policy, as brax's own loader reads it back, with the
+    # device axis brax's replicated training state needs.
+    from brax.training.agents.sac import checkpoint as sac_checkpoint
+    restore = resumable._restore_arguments("sac", params, str(tmp_path), env, rl.hyperparameters("sac", overrides), 2)
+    loaded = sac_checkpoint.load(restore["restore_checkpoint_path"])
+    for saved, trained in zip(jax.tree_util.tree_leaves(loaded[1]), jax.tree_util.tree_leaves(params[1])):
+        assert saved.shape == (jax.local_device_count(),) + np.shape(trained)
+        np.testing.assert_array_equal(saved[0], np.asarray(trained))
