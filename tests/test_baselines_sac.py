@@ -1,4 +1,4 @@
-"""The SAC family on the real valve env: sac, sac-noise, sac-her and sac-her-noise
+"""The SAC family on the real valve env: sac (CI) and sac-noise, sac-her and sac-her-noise
 (`slow`) each train a few thousand env steps on 4 envs with brax's real trainer, then go
 through the shared evaluation harness; plus the training FLOP estimate.
 
@@ -28,11 +28,11 @@ def env():
     return envs.make("valve", CONFIG)
 
 
-# The SAC family trains through brax's real trainer in the `slow` extended set. CI trains PPO
-# (test_baselines.py: two segments and a resumed run, three trainer calls), which took the
-# cold suite's margin; SAC's CI coverage is its refusals, FLOP estimate and the HER / OU
-# seams (test_her_noise.py). sac alone costs ~52 s of a cold 2-core CI run, sac-her ~150 s.
-@pytest.mark.parametrize("method", [pytest.param("sac", marks=pytest.mark.slow),
+# CI trains sac through brax's real trainer. The variants are the `slow` extended set: they
+# run the same trainer with one wrapper more each, and what the wrapper adds is unit-tested
+# in test_her_noise.py (HER's relabelling and its sparse reward, the OU process). sac-her
+# alone cost ~150 s of a cold 2-core CI run for one more compile of the training step.
+@pytest.mark.parametrize("method", ["sac",
                                     pytest.param("sac-noise", marks=pytest.mark.slow),
                                     pytest.param("sac-her", marks=pytest.mark.slow),
                                     pytest.param("sac-her-noise", marks=pytest.mark.slow)])
