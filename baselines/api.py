@@ -10,20 +10,11 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from typing import Dict, Optional, Sequence
 
 from baselines.cli import METHODS, _write_summary
-
-
-def _merged(base: Dict, overrides: Dict) -> Dict:
-    """`base` with `overrides` laid over it, recursing into nested dicts."""
-    out = dict(base)
-    for key, value in overrides.items():
-        out[key] = _merged(base[key], value) if isinstance(value, dict) and isinstance(base.get(key), dict) else value
-    return out
 
 
 def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = "default", deviation: float = 0.0,
@@ -45,10 +36,10 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     OUT/policy_checkpoint; run again with the same arguments to resume after the last one
     (baselines/resumable.py; 0: one segment). eval_seed: the evaluation envs' PRNG seed
     (default seed + 1); keep the seeds a search tuned on apart from those a report uses.
-    env_overrides: a partial ValveConfig dict merged over the rest (e.g. {"shaping":
-    {"grip_cost_per_m": 50}}), for the training and the evaluation alike. train_env_overrides:
-    the same, for training only (e.g. {"target_spread_deg": 30}: goal randomization); the
-    evaluation keeps the judged env.
+    env_overrides: ValveConfig fields, dotted as `netaif run --set` takes them (e.g.
+    {"shaping.grip_cost_per_m": 50}), for the training and the evaluation alike.
+    train_env_overrides: the same, for training only (e.g. {"target_spread_deg": 30}: goal
+    randomization); the evaluation keeps the judged env.
     The evaluation does not read the reward: every method is judged on the final angle error.
     """
     eval_cases = list(eval_cases)
@@ -63,8 +54,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
         check_choice("eval_cases", eval_case, CASES)
     env_config = ValveConfig(task=task, shape="mixed" if shape == "all" else shape,
                              case=case, deviation=deviation, reward=reward, backend=backend)
-    if env_overrides:
-        env_config = ValveConfig.from_dict(_merged(env_config.to_dict(), env_overrides))  # names a bad field
+    env_config = env_config.replace(**(env_overrides or {}))  # a bad field fails here, named
     from netaif_jax import runtime
     runtime.configure()
     import jax
@@ -89,8 +79,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
             fail("segment_steps", segment_steps, "must be 0 (one segment) or a positive number of env steps")
         plan = rl.training_plan(method, rl.hyperparameters(method, rl_overrides))  # too small: fails here
         resumable.segment_plan(method, rl.hyperparameters(method, rl_overrides), segment_steps)  # and so does a segment
-    train_env_config = (ValveConfig.from_dict(_merged(env_config.to_dict(), train_env_overrides))
-                        if train_env_overrides else env_config)   # a bad field fails before any model is built
+    train_env_config = env_config.replace(**(train_env_overrides or {}))  # checked before any model is built
     env = env_registry.make("valve", env_config)
     train_env = env_registry.make("valve", train_env_config) if train_env_overrides else env
     os.makedirs(out, exist_ok=True)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 
 METHODS = ("ppo", "sac", "sac-noise", "sac-her", "sac-her-noise", "pd")
 
@@ -23,8 +22,8 @@ def cmd_baseline(args) -> int:
                     eval_deviation=args.eval_deviation, tolerance_deg=args.tolerance_deg, seed=args.seed,
                     overrides=overrides, out=args.out, reward=args.reward, backend=args.backend,
                     segment_steps=args.segment_steps, eval_seed=args.eval_seed,
-                    env_overrides=_dotted(args.env_set or []),
-                    train_env_overrides=_dotted(args.train_env_set or []))
+                    env_overrides=_fields(args.env_set or []),
+                    train_env_overrides=_fields(args.train_env_set or []))
     from netaif_jax.cli_run import format_rows
     print(format_rows(summary))
     for case, block in summary["per_case"].items():
@@ -38,20 +37,10 @@ def cmd_baseline(args) -> int:
     return 0
 
 
-def _dotted(pairs) -> dict:
-    """["shaping.grip_cost_per_m=50", ...] -> {"shaping": {"grip_cost_per_m": 50}} (JSON values)."""
-    out: dict = {}
-    for pair in pairs:
-        key, value = pair.split("=", 1)
-        *parents, leaf = key.split(".")
-        node = out
-        for name in parents:
-            node = node.setdefault(name, {})
-        try:
-            node[leaf] = json.loads(value)
-        except json.JSONDecodeError:
-            node[leaf] = value
-    return out
+def _fields(pairs) -> dict:
+    """["shaping.grip_cost_per_m=50", ...] -> {"shaping.grip_cost_per_m": 50}, values as `netaif run --set`."""
+    from netaif_jax.cli_run import _parse_value
+    return {key: _parse_value(value) for key, value in (pair.split("=", 1) for pair in pairs)}
 
 
 def _write_summary(out: str, summary: dict) -> None:

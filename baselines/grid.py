@@ -40,7 +40,7 @@ class MethodSpec:
     episode_length: int = 0          # 0: the evaluation's iterations (the judged horizon)
     reward: str = "dense"
     set: Dict = dataclasses.field(default_factory=dict)
-    env: Dict = dataclasses.field(default_factory=dict)   # partial ValveConfig, e.g. {"shaping": {...}}
+    env: Dict = dataclasses.field(default_factory=dict)   # ValveConfig fields, dotted: {"shaping.grip_cost_per_m": 50}
     train_env: Dict = dataclasses.field(default_factory=dict)   # the same, training only (goal spread)
 
 
@@ -89,10 +89,9 @@ class GridSpec:
             spec = MethodSpec(**{**entry, "set": dict(entry.get("set", {})), "env": dict(entry.get("env", {})),
                                  "train_env": dict(entry.get("train_env", {}))})
             for part in ("env", "train_env"):
-                from baselines.api import _merged
                 from envs.valve.config import ValveConfig
                 try:
-                    ValveConfig.from_dict(_merged(ValveConfig().to_dict(), getattr(spec, part)))
+                    ValveConfig().replace(**getattr(spec, part))
                 except ConfigError as error:
                     raise ConfigError(f"methods.{label}.{part}: {error}") from None
             check_choice(f"methods.{label}.method", spec.method, RL_METHODS)

@@ -122,14 +122,17 @@ def load_policy(run_dir: str, env) -> Tuple[Callable, Callable, Dict]:
     network = hyper.get("network", {})
     template = params_template(method, env.observation_size, env.action_size, normalize, network)
     params, _ = checkpoint.restore_policy(os.path.join(run_dir, "policy_checkpoint"), template)
-    nets = networks(method, env.observation_size, env.action_size, normalize, network)
-    if method in PPO_FAMILY:
-        from brax.training.agents.ppo import networks as ppo_networks
-        make_policy = ppo_networks.make_inference_fn(nets)
-    else:
-        from brax.training.agents.sac import networks as sac_networks
-        make_policy = sac_networks.make_inference_fn(nets)
+    make_policy = inference_fn(method, networks(method, env.observation_size, env.action_size, normalize, network))
     return rl.policy_for_evaluation(make_policy, params), (lambda key: key), summary
+
+
+def inference_fn(method: str, nets):
+    """brax's make_policy(params, deterministic) for `method`'s networks."""
+    if _family(method) == "ppo":
+        from brax.training.agents.ppo import networks as ppo_networks
+        return ppo_networks.make_inference_fn(nets)
+    from brax.training.agents.sac import networks as sac_networks
+    return sac_networks.make_inference_fn(nets)
 
 
 def _flops(fn, *args) -> float:

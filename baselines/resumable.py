@@ -32,7 +32,7 @@ import shutil
 import time
 from typing import Callable, Dict, List, Optional, Tuple
 
-from envs.config_util import ConfigError, fail
+from envs.config_util import ConfigError
 
 FORMAT = "netaif-rl-segments/1"
 # The brax seed of segment k of training seed s: segment 0 is s itself, so a one-segment run
@@ -61,7 +61,7 @@ def segment_plan(method: str, hyper: Dict, segment_steps: int) -> Dict:
     for k in range(segments):
         asked = min(segment_steps, total - k * segment_steps)
         try:
-            plans.append(rl.training_plan(method, {**hyper, "num_timesteps": asked}))
+            plans.append({**rl.training_plan(method, {**hyper, "num_timesteps": asked}), "asked_env_steps": asked})
         except ConfigError as error:
             if segments == 1:
                 raise
@@ -89,7 +89,6 @@ def train(method: str, env, seed: int, overrides: Dict, directory: str, segment_
     hyperparameters, training wall s summed over segments, curve, plan).
     """
     import json
-    import jax
     from baselines import models, rl
     from netaif_jax import checkpoint
     hyper = rl.hyperparameters(method, overrides)
@@ -116,8 +115,7 @@ def train(method: str, env, seed: int, overrides: Dict, directory: str, segment_
     make_policy = None
     for k in range(done_segments, plan["segments"]):
         asked = plan["per_segment"][k]
-        segment_overrides = {**hyper, "num_timesteps": min(plan["segment_steps"],
-                                                           int(hyper["num_timesteps"]) - k * plan["segment_steps"])}
+        segment_overrides = {**hyper, "num_timesteps": asked["asked_env_steps"]}
         restore = _restore_arguments(method, params, directory, env, hyper, k)
         seen = []
 
@@ -142,7 +140,9 @@ def train(method: str, env, seed: int, overrides: Dict, directory: str, segment_
         log(f"[{method}] segment {k + 1}/{plan['segments']} done: {env_steps:,} env steps, {wall_s:.0f} s "
             f"training (checkpoint {ckpt_dir})")
     if make_policy is None:  # every segment was done before: rebuild the inference function
-        make_policy = _inference_fn(method, env, hyper)
+        make_policy = models.inference_fn(method, models.networks(
+            method, env.observation_size, env.action_size, bool(hyper.get("normalize_observations", True)),
+            hyper.get("network")))
     shutil.rmtree(os.path.join(directory, "brax_sac_restore"), ignore_errors=True)
     return make_policy, params, recorded_hyper, wall_s, curve, plan
 
@@ -192,14 +192,3 @@ def _restore_arguments(method: str, params, directory: str, env, hyper: Dict, se
     replicated = jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[None], devices, axis=0), tuple(params))
     sac_checkpoint.save(path, segment, replicated, config)
     return {"restore_checkpoint_path": os.path.join(path, f"{segment:012d}")}
-
-
-def _inference_fn(method: str, env, hyper: Dict):
-    from baselines import models
-    nets = models.networks(method, env.observation_size, env.action_size,
-                           bool(hyper.get("normalize_observations", True)), hyper.get("network"))
-    if method == "ppo":
-        from brax.training.agents.ppo import networks as ppo_networks
-        return ppo_networks.make_inference_fn(nets)
-    from brax.training.agents.sac import networks as sac_networks
-    return sac_networks.make_inference_fn(nets)

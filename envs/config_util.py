@@ -89,8 +89,10 @@ def from_json(cls: type[T], text: str) -> T:
     return from_dict(cls, json.loads(text))
 
 
-def replace(config: T, **changes: Any) -> T:
-    """dataclasses.replace that also accepts dotted keys for nested fields ('physics.friction')."""
+def replace(config: T, _path: str = "", **changes: Any) -> T:
+    """dataclasses.replace that also accepts dotted keys for nested fields ('physics.friction').
+
+    _path: the dotted prefix of `config` inside its parent, so an error names the whole key."""
     flat: dict[str, Any] = {}
     nested: dict[str, dict[str, Any]] = {}
     for key, value in changes.items():
@@ -102,10 +104,10 @@ def replace(config: T, **changes: Any) -> T:
     names = {f.name for f in dataclasses.fields(config)}
     for key in list(flat) + list(nested):
         if key not in names:
-            fail(key, changes.get(key), f"unknown field of {type(config).__name__}; known fields are "
+            fail(_path + key, changes.get(key), f"unknown field of {type(config).__name__}; known fields are "
                  + ", ".join(sorted(names)))
     for head, sub in nested.items():
-        flat[head] = replace(getattr(config, head), **sub)
+        flat[head] = replace(getattr(config, head), _path=f"{_path}{head}.", **sub)
     # JSON and YAML give lists where the config holds tuples.
     flat = {k: tuple(v) if isinstance(v, list) else v for k, v in flat.items()}
     # A config whose fields a preset resolves (SceneConfig.physics_preset) re-resolves them when

@@ -19,7 +19,7 @@ SPEC = {"name": "tiny", "training_seeds": [0, 1], "eval_envs": 6, "eval_iteratio
                               "reward": "shaped", "train_env": {"target_spread_deg": 20.0},
                               "set": {"batch_size": 4, "num_minibatches": 2, "unroll_length": 5}},
                     "sac_a": {"method": "sac", "timesteps": 3000, "envs": 4,
-                              "env": {"shaping": {"grip_cost_per_m": 50.0}},
+                              "env": {"shaping.grip_cost_per_m": 50.0},
                               "set": {"min_replay_size": 256}}}}
 
 
@@ -30,7 +30,7 @@ def test_spec_round_trips_and_a_bad_field_is_named_before_compiling():
     bad = [({"methodz": {}}, "'methodz'"),
            ({"methods": {"x": {"method": "dqn", "timesteps": 10}}}, "'methods.x.method'"),
            ({"methods": {"x": {"method": "ppo", "timesteps": 10, "envs": 4}}}, "methods.x: "),     # < one iteration
-           ({"methods": {"x": {"method": "sac", "timesteps": 9000, "env": {"shaping": {"grip": 1}}}}},
+           ({"methods": {"x": {"method": "sac", "timesteps": 9000, "env": {"shaping.grip": 1}}}},
             "methods.x.env: config field 'shaping.grip'"),
            ({"methods": {"x": {"method": "ppo", "timesteps": 4000, "envs": 4,
                                "set": {"batch_size": 4, "num_minibatches": 2, "unroll_length": 5,
