@@ -6,7 +6,9 @@
 # keeps its finished segments. With GPU_SPEC, that grid runs at the same time on the GPU (MJX;
 # JAX on the GPU) on the cores left over. Everything comes back as $OUT/grid.tgz.
 #   [JOBS="label:seed ..."] bash scripts/gpu_rl_grid.sh SPEC.json [LIMIT_S] [GPU_SPEC.json]
-# JOBS: the (label, training seed) pairs to run, one process each (default: every label, all seeds).
+# JOBS: the (label, training seed) pairs to run, one process each (default: every label, all seeds);
+# JOBS=none runs only GPU_SPEC, e.g. PPO on MJX beside the CPU runs:
+#   JOBS=none bash scripts/gpu_rl_grid.sh baselines/specs/experiment2.json 540 baselines/specs/experiment2_gpu.json
 set -u
 source scripts/gpu_setup.sh > /dev/null
 export NETAIF_JAX_CACHE=/tmp/xla
@@ -17,6 +19,7 @@ import json, sys; s = json.load(open(sys.argv[1]))
 print(' '.join(f'{m}:{t}' for m in s['methods'] for t in s.get('training_seeds', [0, 1, 2])))" "$spec")}
 i=0
 for job in $jobs; do
+  [ "$job" = none ] && continue
   label=${job%%:*}; seed=${job#*:}
   cores="$((2 * i)),$((2 * i + 1))"
   JAX_PLATFORMS=cpu taskset -c "$cores" timeout "$limit" python3 -m netaif_jax.cli rl-grid --spec "$spec" \
