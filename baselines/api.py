@@ -10,14 +10,16 @@
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 from typing import Dict, Optional, Sequence
 
-from baselines.cli import METHODS, _write_summary
+from baselines import methods
 
 
-def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = "default", deviation: float = 0.0,
+def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "turn", case: str = "default",
+          deviation: float = 0.0,
           timesteps: int = 2_000_000, envs: int = 256, episode_length: int = 0, eval_envs: int = 12,
           eval_iterations: int = 1000, eval_cases: Sequence[str] = (), eval_deviation: Optional[float] = None,
           tolerance_deg: float = 0.5, seed: int = 0, overrides: Optional[Dict] = None, out: str = "runs/baseline",
@@ -45,7 +47,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     eval_cases = list(eval_cases)
     from envs.config_util import check_choice, check_positive_int
     from envs.valve.config import ValveConfig
-    check_choice("method", method, METHODS)
+    method = methods.get(method)   # the one place the name is resolved; a wrong one fails here
     check_positive_int("envs", envs)
     check_positive_int("timesteps", timesteps)
     check_positive_int("eval_iterations", eval_iterations)
@@ -66,7 +68,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     env_config = env_config.replace(backend=resolve_backend(env_config.backend))
 
     plan = None
-    if method != "pd":
+    if method.trains:
         from baselines import rl
         # The fair protocol: RL trains on episodes as long as the horizon it is judged at
         # (eval_iterations control steps), unless told otherwise. A policy trained on 500-step
@@ -86,7 +88,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
     law = ControlLawConfig()
     hyper, training_iterations, wall_train, model_bytes = {}, 0, 0.0, 0
     curve = []  # per brax evaluation: env steps, eval reward, summed |error|, training steps/s
-    if method == "pd":
+    if not method.trains:   # PD: nothing to train
         from baselines import pd
         pd_config = pd.PDConfig()
         policy = pd.make_policy(env, pd_config, law)
@@ -101,7 +103,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
                 error = float(metrics.get("eval/episode_angle_error_deg", float("nan")))
                 eval_reward = float(metrics.get("eval/episode_reward", float("nan")))
                 sps = float(metrics.get("training/sps", float("nan")))
-                print(f"[{method}] steps {step:>10,}  reward {eval_reward:9.2f}  summed |error| {error:9.1f} deg  "
+                print(f"[{method.name}] steps {step:>10,}  reward {eval_reward:9.2f}  summed |error| {error:9.1f} deg  "
                       f"{sps:9.0f} steps/s", file=sys.stderr, flush=True)
 
         from baselines import resumable
@@ -117,20 +119,20 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
             raise RuntimeError(f"brax trained {training_iterations:,} env steps, but its arithmetic "
                                f"(baselines.rl.training_plan) says {plan['env_steps']:,}: update training_plan")
         if training_iterations > timesteps:
-            print(f"[{method}] brax trains whole iterations of {plan['env_steps_per_iteration']:,} env steps: "
+            print(f"[{method.name}] brax trains whole iterations of {plan['env_steps_per_iteration']:,} env steps: "
                   f"{training_iterations:,} trained for --timesteps {timesteps:,}", file=sys.stderr, flush=True)
-        model_bytes = rl.param_bytes(params)
-        policy = rl.policy_for_evaluation(make_policy, params)
+        from baselines import models
+        model_bytes = models.param_bytes(params)
+        policy = models.policy_for_evaluation(make_policy, params)
         init_state = lambda key: key
 
     eval_deviation = deviation if eval_deviation is None else eval_deviation
     eval_seed = seed + 1 if eval_seed is None else int(eval_seed)
     flops = None
-    if method != "pd":
-        from baselines import models
+    if method.trains:
         flops = models.training_flops(method, {**hyper, "num_timesteps": training_iterations},
                                       env.observation_size, env.action_size)
-    summary = {"method": method, "config": {"env": env_config.to_dict(), "hyperparameters": hyper,
+    summary = {"method": method.name, "config": {"env": env_config.to_dict(), "hyperparameters": hyper,
                                             "train_env": train_env_config.to_dict(),
                                                   "seed": seed, "eval_seed": eval_seed, "eval_envs": eval_envs,
                                                   "segment_steps": segment_steps,
@@ -138,7 +140,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
                                                   "eval_cases": eval_cases, "eval_deviation": eval_deviation,
                                                   "tolerance_deg": tolerance_deg},
                "training_iterations": training_iterations,   # env steps brax trained (its own count)
-               "requested_timesteps": None if method == "pd" else timesteps,
+               "requested_timesteps": timesteps if method.trains else None,
                "training_plan": plan,
                "training_curve": curve,
                # brax times each epoch after it ran; the first epoch includes compilation.
@@ -154,7 +156,7 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
                                                   or [runtime.machine()])),
                "backend": env_config.backend,
                "evaluated": False}
-    _write_summary(out, summary)  # the trained policy is usable even if evaluation is cut short
+    write_summary(out, summary)  # the trained policy is usable even if evaluation is cut short
 
     result = evaluate.evaluate(env_config, policy, init_state, eval_envs, eval_iterations,
                                jax.random.PRNGKey(eval_seed), tolerance_deg, env=env)
@@ -170,5 +172,13 @@ def train(method: str, *, shape: str = "mixed", task: str = "turn", case: str = 
                                         env=env_registry.make("valve", case_config))
         summary["per_case"][case] = evaluate.summary(case_result, case_config.target_deg)
     summary["evaluated"] = True
-    _write_summary(out, summary)
+    write_summary(out, summary)
     return summary
+
+
+def write_summary(out: str, summary: dict) -> None:
+    """OUT/summary.json, replaced atomically (a reader never sees half a file)."""
+    path = os.path.join(out, "summary.json")
+    with open(path + ".tmp", "w") as f:
+        json.dump(summary, f, indent=2, sort_keys=True, default=str)
+    os.replace(path + ".tmp", path)

@@ -26,8 +26,7 @@ import time
 from typing import Dict, List, Optional, Tuple
 
 from envs.config_util import ConfigError, check_choice, check_positive_int, fail
-
-RL_METHODS = ("ppo", "sac", "sac-noise", "sac-her", "sac-her-noise")
+from baselines import methods
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,7 +74,7 @@ class GridSpec:
                 fail(key, data[key], f"is not a grid field; known: {', '.join(sorted(known))}")
         if "name" not in data or "methods" not in data:
             fail("methods" if "name" in data else "name", None, "is required")
-        methods = {}
+        method_specs = {}
         method_fields = {f.name for f in dataclasses.fields(MethodSpec)}
         if not isinstance(data["methods"], dict) or not data["methods"]:
             fail("methods", data["methods"], "must map labels to method configs")
@@ -94,20 +93,20 @@ class GridSpec:
                     ValveConfig().replace(**getattr(spec, part))
                 except ConfigError as error:
                     raise ConfigError(f"methods.{label}.{part}: {error}") from None
-            check_choice(f"methods.{label}.method", spec.method, RL_METHODS)
+            method = methods.get(spec.method, f"methods.{label}.method", trained=True)
             check_choice(f"methods.{label}.reward", spec.reward, REWARDS)
             check_positive_int(f"methods.{label}.timesteps", spec.timesteps)
             check_positive_int(f"methods.{label}.envs", spec.envs)
             if spec.segment_steps < 0:
                 fail(f"methods.{label}.segment_steps", spec.segment_steps, "must be 0 (one segment) or positive")
             from baselines import rl, resumable
-            hyper = rl.hyperparameters(spec.method, _overrides(spec, int(data.get("eval_iterations", 2000))))
+            hyper = rl.hyperparameters(method, _overrides(spec, int(data.get("eval_iterations", 2000))))
             try:
-                resumable.segment_plan(spec.method, hyper, spec.segment_steps)
+                resumable.segment_plan(method, hyper, spec.segment_steps)
             except ConfigError as error:
                 raise ConfigError(f"methods.{label}: {error}") from None
-            methods[label] = spec
-        data["methods"] = methods
+            method_specs[label] = spec
+        data["methods"] = method_specs
         data["training_seeds"] = tuple(int(s) for s in data.get("training_seeds", (0, 1, 2)))
         spec = cls(**data)
         check_choice("case", spec.case, CASES)
@@ -311,22 +310,3 @@ def _read_any(path: str) -> Optional[dict]:
             return json.load(f)
     except (OSError, json.JSONDecodeError):
         return None
-
-
-def cmd_rl_grid(args) -> int:
-    spec = load_spec(args.spec)   # a wrong field fails here, before anything compiles
-    from netaif_jax import runtime
-    runtime.configure()
-    frame = run(spec, args.out, only=args.only, seeds=args.seeds)
-    with open(os.path.join(args.out, "summary.md")) as f:
-        print(f.read())
-    return 0 if len(frame) else 1
-
-
-def add_commands(sub) -> None:
-    p = sub.add_parser("rl-grid", help="train and evaluate RL method configs x training seeds (resumable)")
-    p.add_argument("--spec", required=True, help="grid spec, JSON or YAML (baselines/grid.py GridSpec)")
-    p.add_argument("--out", required=True)
-    p.add_argument("--only", nargs="*", default=None, metavar="LABEL", help="run only these labels")
-    p.add_argument("--seeds", nargs="*", type=int, default=None, metavar="SEED", help="run only these training seeds")
-    p.set_defaults(func=cmd_rl_grid)

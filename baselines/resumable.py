@@ -33,6 +33,7 @@ import time
 from typing import Callable, Dict, List, Optional, Tuple
 
 from envs.config_util import ConfigError
+from baselines.methods import Method
 
 FORMAT = "netaif-rl-segments/1"
 # The brax seed of segment k of training seed s: segment 0 is s itself, so a one-segment run
@@ -44,7 +45,7 @@ def segment_seed(seed: int, segment: int) -> int:
     return int(seed) + SEGMENT_SEED_STRIDE * int(segment)
 
 
-def segment_plan(method: str, hyper: Dict, segment_steps: int) -> Dict:
+def segment_plan(method: Method, hyper: Dict, segment_steps: int) -> Dict:
     """How the run splits: segments, brax's per-segment plan, the env steps brax trains in all.
 
     hyper["num_timesteps"] is the whole budget; each segment asks brax for segment_steps (its
@@ -78,10 +79,11 @@ def _fixed(record: Dict) -> Dict:
             "seed": record["seed"], "segment_steps": record["segment_steps"]}
 
 
-def train(method: str, env, seed: int, overrides: Dict, directory: str, segment_steps: int = 0,
+def train(method: Method, env, seed: int, overrides: Dict, directory: str, segment_steps: int = 0,
           progress: Optional[Callable[[int, Dict], None]] = None, log: Callable[[str], None] = print,
           ) -> Tuple[Callable, object, Dict, float, List[Dict], Dict]:
-    """Trains `method` on `env` in segments, checkpointing each in directory/policy_checkpoint.
+    """Trains `method` (a baselines.methods.Method) on `env` in segments, checkpointing each in
+    directory/policy_checkpoint.
 
     overrides: brax trainer arguments as for rl.train, with num_timesteps the whole budget.
     progress(env_steps, metrics) is called after each segment with brax's evaluation
@@ -94,7 +96,7 @@ def train(method: str, env, seed: int, overrides: Dict, directory: str, segment_
     hyper = rl.hyperparameters(method, overrides)
     plan = segment_plan(method, hyper, segment_steps)
     recorded_hyper = json.loads(json.dumps(dict(hyper, network=dict(hyper.get("network") or {})), default=str))
-    record = {"format": FORMAT, "method": method, "hyperparameters": recorded_hyper,
+    record = {"format": FORMAT, "method": method.name, "hyperparameters": recorded_hyper,
               "env": env.config.to_dict(), "seed": int(seed), "segment_steps": plan["segment_steps"]}
     ckpt_dir = os.path.join(directory, "policy_checkpoint")
     template = models.params_template(method, env.observation_size, env.action_size,
@@ -110,13 +112,14 @@ def train(method: str, env, seed: int, overrides: Dict, directory: str, segment_
                               f"{', '.join(differ[:5])}); resume with the same config or use another --out")
         done_segments = int(saved["segments_done"])
         curve, wall_s, env_steps = list(saved["curve"]), float(saved["wall_s"]), int(saved["step"])
-        log(f"[{method}] resuming after segment {done_segments} of {plan['segments']} ({env_steps:,} env steps)")
+        log(f"[{method.name}] resuming after segment {done_segments} of {plan['segments']} ({env_steps:,} env steps)")
 
     make_policy = None
     for k in range(done_segments, plan["segments"]):
         asked = plan["per_segment"][k]
         segment_overrides = {**hyper, "num_timesteps": asked["asked_env_steps"]}
-        restore = _restore_arguments(method, params, directory, env, hyper, k)
+        # Continue from the last segment's parameters (nothing before the first segment).
+        restore = {} if params is None else method.agent.restore_arguments(params, directory, env, hyper, k)
         seen = []
 
         def segment_progress(step, metrics, seen=seen):
@@ -135,9 +138,9 @@ def train(method: str, env, seed: int, overrides: Dict, directory: str, segment_
             curve[-1]["wall_s"] = wall_s
         checkpoint.save_policy(ckpt_dir, env_steps, params, {
             "segments_format": FORMAT, "segments": record, "segments_done": k + 1, "segments_total": plan["segments"],
-            "curve": curve, "wall_s": wall_s, "method": method, "hyperparameters": recorded_hyper,
+            "curve": curve, "wall_s": wall_s, "method": method.name, "hyperparameters": recorded_hyper,
             "env": record["env"], "seed": int(seed)})
-        log(f"[{method}] segment {k + 1}/{plan['segments']} done: {env_steps:,} env steps, {wall_s:.0f} s "
+        log(f"[{method.name}] segment {k + 1}/{plan['segments']} done: {env_steps:,} env steps, {wall_s:.0f} s "
             f"training (checkpoint {ckpt_dir})")
     if make_policy is None:  # every segment was done before: rebuild the inference function
         make_policy = models.inference_fn(method, models.networks(
@@ -167,28 +170,3 @@ def _chain(segment_progress, progress, offset: int, curve: List[Dict]):
 def _machine() -> str:
     from netaif_jax import runtime
     return runtime.machine()
-
-
-def _restore_arguments(method: str, params, directory: str, env, hyper: Dict, segment: int) -> Dict:
-    """The brax trainer arguments that continue from `params` (none before the first segment)."""
-    if params is None:
-        return {}
-    if method == "ppo":
-        return {"restore_params": params}
-    # brax SAC restores only from its own checkpoint format (normalizer, policy).
-    from baselines import models
-    from brax.training.agents.sac import checkpoint as sac_checkpoint
-    path = os.path.join(os.path.abspath(directory), "brax_sac_restore")
-    shutil.rmtree(path, ignore_errors=True)
-    config = sac_checkpoint.network_config(env.observation_size, env.action_size,
-                                           bool(hyper.get("normalize_observations", True)),
-                                           models.network_factory(method, hyper.get("network") or {}))
-    # brax 0.14.2's SAC puts the restored arrays into its already-replicated training state
-    # unchanged (sac/train.py, restore_checkpoint_path), so they must carry the device axis:
-    # saved as [local devices, ...], one copy per device brax trains on.
-    import jax
-    import numpy as np
-    devices = jax.local_device_count()
-    replicated = jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[None], devices, axis=0), tuple(params))
-    sac_checkpoint.save(path, segment, replicated, config)
-    return {"restore_checkpoint_path": os.path.join(path, f"{segment:012d}")}

@@ -1,9 +1,9 @@
 """Brax PPO and SAC on the valve env, used directly (no copy of the env, no wrapper of ours).
 
 Domain randomization goes through brax's `randomization_fn` with the env's own case
-function (envs/valve/randomization.py). Defaults start from MuJoCo Playground's
-manipulation settings, scaled down where the CPU tests need it; the values used are
-returned so the summary records them.
+function (envs/valve/randomization.py). The method (baselines/methods.py) brings its brax
+agent (defaults from MuJoCo Playground's manipulation settings, networks, trainer) and its
+options (HER, OU noise); the values used are returned so the summary records them.
 """
 
 from __future__ import annotations
@@ -17,36 +17,20 @@ import jax
 import jax.numpy as jnp
 
 from baselines import compat, her, noise
+from baselines.methods import Method
 
 compat.install()  # brax 0.14.2 calls jax.device_put_replicated, removed in jax 0.10
 
-# MuJoCo Playground's PandaPickCube PPO settings as the starting point (num_envs 2048,
-# unroll 10, 32 minibatches x 4 updates, discount 0.97, lr 1e-3, entropy 2e-2).
-PPO_DEFAULTS: Dict = dict(num_timesteps=20_000_000, num_envs=2048, episode_length=500, unroll_length=10,
-                          batch_size=512, num_minibatches=32, num_updates_per_batch=4, discounting=0.97,
-                          learning_rate=1e-3, entropy_cost=2e-2, reward_scaling=1.0,
-                          normalize_observations=True, num_evals=5, action_repeat=1, max_grad_norm=1.0)
-SAC_DEFAULTS: Dict = dict(num_timesteps=5_000_000, num_envs=128, episode_length=500, batch_size=256,
-                          grad_updates_per_step=8, discounting=0.97, learning_rate=1e-3, reward_scaling=1.0,
-                          normalize_observations=True, num_evals=5, action_repeat=1, min_replay_size=8192,
-                          max_replay_size=1_048_576)
-
-
-METHODS = ("ppo", "sac", "sac-noise", "sac-her", "sac-her-noise")
-
-
-def hyperparameters(method: str, overrides: Dict) -> Dict:
+def hyperparameters(method: Method, overrides: Dict) -> Dict:
     """The brax trainer arguments `train` uses: the method's defaults, then `overrides`."""
-    if method not in METHODS:
-        raise ValueError(f"unknown RL method {method!r}; allowed: {', '.join(METHODS)}")
-    hyper = {**(PPO_DEFAULTS if method == "ppo" else SAC_DEFAULTS), **overrides}
+    hyper = {**method.defaults, **overrides}
     if hyper.get("network"):
         from baselines import models
         models.check_network(method, hyper["network"])  # names the field before anything compiles
     return hyper
 
 
-def training_plan(method: str, hyper: Dict) -> Dict:
+def training_plan(method: Method, hyper: Dict) -> Dict:
     """How many env steps brax will train for `hyper`, by brax 0.14's own arithmetic.
 
     brax trains whole iterations per evaluation epoch, so num_timesteps is rounded *up*:
@@ -57,43 +41,14 @@ def training_plan(method: str, hyper: Dict) -> Dict:
     silently train far more than asked. Returns env_steps_per_iteration, iterations and
     env_steps (what brax will train; `train`'s caller checks it against brax's own count).
     """
-    from envs.config_util import fail
-    requested = int(hyper["num_timesteps"])
-    epochs = max(int(hyper.get("num_evals", 1)) - 1, 1)
-    repeat = int(hyper.get("action_repeat", 1))
-    if method == "ppo":
-        per_iteration = int(hyper["batch_size"]) * int(hyper["unroll_length"]) * int(hyper["num_minibatches"]) * repeat
-        if (int(hyper["batch_size"]) * int(hyper["num_minibatches"])) % int(hyper["num_envs"]):
-            fail("num_envs", hyper["num_envs"], f"must divide batch_size x num_minibatches = "
-                 f"{hyper['batch_size']} x {hyper['num_minibatches']} (brax PPO collects whole unrolls of every env)")
-        if requested < per_iteration:
-            fail("timesteps", requested, f"is less than one PPO iteration: batch_size {hyper['batch_size']} x "
-                 f"unroll_length {hyper['unroll_length']} x num_minibatches {hyper['num_minibatches']} x action_repeat "
-                 f"{repeat} = {per_iteration:,} env steps, which brax would train in {epochs} evaluation epoch(s) "
-                 f"anyway ({epochs * per_iteration:,} steps). Ask for at least that, or shrink batch_size or "
-                 "num_minibatches (--set)")
-        resets = max(int(hyper.get("num_resets_per_eval", 0)), 1)
-        per_epoch = -(-requested // (epochs * per_iteration * resets))
-        iterations = epochs * per_epoch * resets
-        return {"env_steps_per_iteration": per_iteration, "iterations": iterations,
-                "env_steps": iterations * per_iteration, "prefill_env_steps": 0}
-    per_iteration = int(hyper["num_envs"]) * repeat
-    prefill = -(-int(hyper["min_replay_size"]) // int(hyper["num_envs"])) * per_iteration
-    if requested < prefill + per_iteration:
-        fail("timesteps", requested, f"is less than SAC's replay prefill plus one iteration: min_replay_size "
-             f"{hyper['min_replay_size']} rounds to {prefill:,} prefill env steps, and one iteration is num_envs "
-             f"{hyper['num_envs']} x action_repeat {repeat} = {per_iteration:,}. Ask for at least "
-             f"{prefill + per_iteration:,}, or lower min_replay_size (--set)")
-    per_epoch = -(-(requested - prefill) // (epochs * per_iteration))
-    iterations = epochs * per_epoch
-    return {"env_steps_per_iteration": per_iteration, "iterations": iterations,
-            "env_steps": prefill + iterations * per_iteration, "prefill_env_steps": prefill}
+    return method.agent.training_plan(hyper)
 
 
-def train(method: str, env, seed: int, overrides: Dict, progress: Callable | None = None,
+def train(method: Method, env, seed: int, overrides: Dict, progress: Callable | None = None,
           ou: Optional[noise.OUConfig] = None, her_probability: float = 0.8, extra: Optional[Dict] = None,
           env_steps_before: int = 0) -> Tuple[Callable, object, Dict, float]:
-    """Trains `method` on `env`. Returns (make_policy, params, hyperparameters, wall_s).
+    """Trains `method` (a baselines.methods.Method) on `env`. Returns (make_policy, params,
+    hyperparameters, wall_s).
 
     extra: further brax trainer arguments that are not hyperparameters (not recorded), such
     as restore_params (baselines/resumable.py continues a run through them).
@@ -109,16 +64,13 @@ def train(method: str, env, seed: int, overrides: Dict, progress: Callable | Non
     from baselines import models
     network = hyper.pop("network", {}) or {}
     extra = {**(extra or {}), "network_factory": models.network_factory(method, network)}  # a bad network fails here
-    if method == "ppo":
-        from brax.training.agents.ppo import train as trainer
-    else:
-        from brax.training.agents.sac import train as trainer
+    trainer = method.agent.trainer()
     recorded = dict(hyper, network=dict(network))
-    if method.endswith("noise"):
+    if method.ou_noise:
         ou = ou or noise.OUConfig()
         extra["wrap_env_fn"] = _wrap_with_ou_noise(ou, env_steps_before)
         recorded["ou_noise"] = ou.__dict__
-    use_her = "her" in method
+    use_her = method.hindsight_relabelling
     if use_her:
         recorded["her_probability"] = her_probability
     start = time.perf_counter()
@@ -185,23 +137,3 @@ def _wrap_with_ou_noise(ou: noise.OUConfig, env_steps_before: int = 0):
         env = wrappers.EpisodeWrapper(env, episode_length, action_repeat)
         return wrappers.AutoResetWrapper(env)
     return wrap
-
-
-def policy_for_evaluation(make_policy: Callable, params, deterministic: bool = True):
-    """Wraps a brax inference function as the harness's per-env `policy(model, state, key)`.
-
-    A jax.tree_util.Partial over `params`: the harness passes it to its compiled program as
-    an argument, so the parameters are inputs (policies of one network shape share a program).
-    """
-    def policy(params, model, env_state, key):
-        key, sample_key = jax.random.split(key)
-        action, _ = make_policy(params, deterministic=deterministic)(env_state.obs, sample_key)
-        return action, key
-    return jax.tree_util.Partial(policy, params)
-
-
-def param_bytes(params) -> int:
-    """Bytes of a policy's parameters as stored (float32 arrays)."""
-    return int(sum(x.size * x.dtype.itemsize for x in jax.tree_util.tree_leaves(params)
-                   if hasattr(x, "dtype")))
-

@@ -48,6 +48,15 @@ def check_positive_int(field: str, value: Any, minimum: int = 1) -> None:
         fail(field, value, f"must be an integer >= {minimum}")
 
 
+def parse_value(text: str) -> Any:
+    """A command line's `FIELD=VALUE` value: JSON where it parses (0.3, true, [1, 2]), else the
+    plain string (kalman). Every `--set`-style flag reads its values through this one function."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
 def to_dict(config: Any) -> dict:
     """A plain, JSON-ready dict of a (possibly nested) config dataclass."""
     return json.loads(json.dumps(dataclasses.asdict(config)))

@@ -188,3 +188,28 @@ def failure_counts(classes: np.ndarray) -> Dict[str, float]:
     classes = np.asarray(classes)
     n = max(classes.size, 1)
     return {name: float(np.sum(classes == i)) / n for i, name in enumerate(FAILURE_CLASSES)}
+
+
+def format_rows(summary: dict) -> str:
+    """The per-shape result table every method prints at the end of a run (a summary's
+    `per_shape` blocks: median and p95 error, accuracy, converged share, failure classes)."""
+    rows = [("all", summary)] + list(summary.get("per_shape", {}).items())
+    failures = [name for name in FAILURE_CLASSES[1:] if "failure_classes" in summary]
+    lines = [f"{'shape':<9}{'envs':>6}{'median err':>12}{'p95 err':>10}{'accuracy':>10}"
+             f"{'converged':>11}{'iters (median)':>16}" + "".join(f"{name:>17}" for name in failures)]
+    for name, s in rows:
+        it = s["iterations_to_convergence"]["median"]
+        lines.append(f"{name:<9}{s['envs']:>6}{s['final_error_deg']['median']:>11.3f}°"
+                     f"{s['final_error_deg']['p95']:>9.3f}°{s['accuracy_pct']:>9.2f}%"
+                     f"{100 * s['converged_fraction']:>10.1f}%{('-' if it is None else f'{it:.0f}'):>16}"
+                     + "".join(f"{100 * s['failure_classes'][f]:>17.1f}%" for f in failures))
+    return "\n".join(lines)
+
+
+def format_table(summary: dict) -> str:
+    """format_rows plus the network's size and the run's speed (a NetAIF run's summary)."""
+    net = summary["network"]
+    return format_rows(summary) + (
+        f"\nnetwork: {net['nodes']} nodes, {net['connections']} connections, {net['bytes']} bytes; "
+        f"wall {summary['wall_s']:.1f} s (+{summary['compile_s']:.1f} s compile), "
+        f"{summary['env_steps_per_s']:.0f} env steps/s on {summary['device']}")

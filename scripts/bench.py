@@ -84,7 +84,7 @@ def run_size(n_envs: int, iterations: int, repeats: int, which, presets, timeout
 def bench_ppo(n_envs: int, quick: bool, backend: str = "mjx") -> dict:
     """PPO env steps/s after compile: brax's 'training/sps' of the epochs after the first."""
     import envs
-    from baselines import rl
+    from baselines import methods, rl
     env = envs.make("valve", shape="mixed", case="A", deviation=0.75, backend=backend)
     if quick:
         overrides = dict(num_envs=n_envs, batch_size=n_envs, num_minibatches=1, unroll_length=5,
@@ -93,7 +93,7 @@ def bench_ppo(n_envs: int, quick: bool, backend: str = "mjx") -> dict:
         overrides = dict(num_envs=n_envs, batch_size=512, num_minibatches=8, unroll_length=10,
                          episode_length=100, num_timesteps=3 * 1_000_000, num_evals=4)
     sps = []
-    _, _, _, wall_s = rl.train("ppo", env, 0, overrides, progress=lambda steps, m: sps.append(m.get("training/sps")))
+    _, _, _, wall_s = rl.train(methods.get("ppo"), env, 0, overrides, progress=lambda steps, m: sps.append(m.get("training/sps")))
     after_compile = [s for s in sps[1:] if s]  # the first eval's epoch includes the compile
     return {"envs": n_envs, "num_timesteps": overrides["num_timesteps"], "wall_s": wall_s,
             "env_steps_per_s": max(after_compile) if after_compile else None,

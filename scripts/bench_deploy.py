@@ -75,7 +75,8 @@ def time_calls(fn, inputs, repeats: int) -> np.ndarray:
 
 def bench(path: str, steps: int, repeats: int) -> dict:
     from envs.valve.native import NativeValve
-    from netaif_jax import deploy, sim_to_sim
+    from experiments import sim_to_sim
+    from netaif_jax import deploy
     controller = deploy.Controller.load(path, seed=0)
     env = NativeValve(sim_to_sim.env_config(controller.manifest, shape="square"))
     # Record an episode driven by this controller: its observations and error vectors.

@@ -7,7 +7,7 @@ source scripts/gpu_setup.sh > /dev/null
 export NETAIF_JAX_CACHE=/tmp/xla
 limit=${1:-480}
 run_cpu() {  # spec label seed core-index
-  JAX_PLATFORMS=cpu taskset -c "$((2 * $4)),$((2 * $4 + 1))" timeout "$limit" python3 -m netaif_jax.cli rl-grid \
+  JAX_PLATFORMS=cpu taskset -c "$((2 * $4)),$((2 * $4 + 1))" timeout "$limit" python3 -m experiments.cli rl-grid \
     --spec "$1" --out "$OUT/$(basename "$1" .json)" --only "$2" --seeds "$3" > "$OUT/$2_seed$3.log" 2>&1 &
 }
 run_cpu baselines/specs/experiment2.json ppo 0 0
@@ -17,7 +17,7 @@ i=3
 for label in sac_goals_gamma099 sac-her_goals sac-noise_goals sac-her-noise_goals; do
   run_cpu baselines/specs/experiment2_tuning_r2b.json "$label" 101 $i; i=$((i + 1))
 done
-taskset -c 14-15 timeout "$limit" python3 -m netaif_jax.cli rl-grid --spec baselines/specs/experiment2_gpu.json \
+taskset -c 14-15 timeout "$limit" python3 -m experiments.cli rl-grid --spec baselines/specs/experiment2_gpu.json \
   --out "$OUT/experiment2_gpu" > "$OUT/gpu.log" 2>&1 &
 wait
 for s in experiment2 experiment2_tuning_r2b experiment2_gpu; do

@@ -8,7 +8,7 @@ source scripts/gpu_setup.sh
 export NETAIF_JAX_CACHE=/tmp/xla
 trials=${1:-64}
 mkdir -p "$OUT/rel"
-timeout "${SWEEP_S:-240}" python3 -m netaif_jax.cli sweep sweeps/spaces/reliability_gpu.yaml --strategy random \
+timeout "${SWEEP_S:-240}" python3 -m experiments.cli sweep sweeps/spaces/reliability_gpu.yaml --strategy random \
   --trials "$trials" --batch-trials $((trials * 12)) --out runs/rel_sweep > "$OUT/sweep.log" 2>&1
 cp runs/rel_sweep/ranking.csv runs/rel_sweep/best_config.json runs/rel_sweep/results.parquet "$OUT/" 2>/dev/null
 grep -v "trial/s" "$OUT/sweep.log" | tail -3 | cut -c1-400

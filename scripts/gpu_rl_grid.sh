@@ -22,12 +22,12 @@ for job in $jobs; do
   [ "$job" = none ] && continue
   label=${job%%:*}; seed=${job#*:}
   cores="$((2 * i)),$((2 * i + 1))"
-  JAX_PLATFORMS=cpu taskset -c "$cores" timeout "$limit" python3 -m netaif_jax.cli rl-grid --spec "$spec" \
+  JAX_PLATFORMS=cpu taskset -c "$cores" timeout "$limit" python3 -m experiments.cli rl-grid --spec "$spec" \
     --out "$grid" --only "$label" --seeds "$seed" > "$OUT/${label}_seed$seed.log" 2>&1 &
   i=$((i + 1))
 done
 if [ -n "$gpu_spec" ]; then
-  taskset -c "$((2 * i))-$(($(nproc) - 1))" timeout "$limit" python3 -m netaif_jax.cli rl-grid --spec "$gpu_spec" \
+  taskset -c "$((2 * i))-$(($(nproc) - 1))" timeout "$limit" python3 -m experiments.cli rl-grid --spec "$gpu_spec" \
     --out "$OUT/grid_gpu" > "$OUT/gpu.log" 2>&1 &
 fi
 wait

@@ -29,7 +29,7 @@ from netaif_jax import runtime  # noqa: E402
 
 def parse_cell(text: str):
     """CASE[:DEVIATION][@TARGET{cw|ccw}] -> reproduce.Cell."""
-    from netaif_jax.reproduce import Cell
+    from experiments.reproduce import Cell
     body, _, target = text.partition("@")
     case, _, deviation = body.partition(":")
     deviation = float(deviation or 0.0) if case != "default" else 0.0
@@ -118,10 +118,10 @@ def main() -> int:
     runtime.configure()
     import jax
     from envs.valve.config import SHAPES
-    from netaif_jax import reproduce
+    from experiments import reproduce
     from netaif_jax.config import RunConfig
 
-    from netaif_jax.cli_run import _parse_value
+    from envs.config_util import parse_value as _parse_value
     base = RunConfig.from_json(open(args.config).read()) if args.config else RunConfig()
     changes = {}
     for assignment in args.set or []:

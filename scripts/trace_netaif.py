@@ -32,7 +32,7 @@ def main() -> int:
     parser.add_argument("--show", type=int, default=8, help="lost grasps to describe")
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
-    from netaif_jax.cli_run import _parse_value
+    from envs.config_util import parse_value as _parse_value
     from netaif_jax.config import RunConfig
     changes = {"env.shape": args.shape}
     for assignment in args.set:

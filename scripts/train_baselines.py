@@ -31,9 +31,9 @@ def main(argv=None) -> int:
     rest = [a for a in rest if a != "--"]
     runtime.configure()
     import envs
-    from baselines import rl
+    from baselines import methods, rl
     from envs.valve.config import ValveConfig
-    from netaif_jax import cli
+    from experiments.cli import main as cli
 
     known = argparse.ArgumentParser(add_help=False)
     for flag, default in (("--shape", "mixed"), ("--task", "turn"), ("--case", "default")):
@@ -56,7 +56,7 @@ def main(argv=None) -> int:
 
     start = time.perf_counter()
     speeds = []
-    rl.train(args.method, envs.make("valve", config), env_args.seed, overrides,
+    rl.train(methods.get(args.method, trained=True), envs.make("valve", config), env_args.seed, overrides,
              progress=lambda step, m: speeds.append(float(m.get("training/sps", math.nan))))
     calibration_s = time.perf_counter() - start
     # The calibration epoch's time includes its compile, so this underestimates the speed:

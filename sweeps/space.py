@@ -13,7 +13,7 @@ per configuration), `first_seed:` (int, default 0: the seeds are first_seed, fir
 ...; keep sweep seeds apart from the seeds a result is reported on), `cells:` (a list of
 override mappings, e.g. `[{env.case: default}, {env.case: A, env.deviation: 0.75}]`: every
 configuration runs every cell with every seed, and its objective pools all of them, so a
-search ranks configurations on the whole grid at once) and `objective:` (sweeps.runner.Objective
+search ranks configurations on the whole grid at once) and `objective:` (sweeps.objective.Objective
 fields: metric, iterations_weight, bytes_weight). A bare list is shorthand for `grid`. Errors name the file, the key and
 the problem, and every trial's RunConfig is built (and so validated) before any compile.
 """
@@ -174,7 +174,7 @@ def parse(data: Mapping[str, Any], path: str = "<space>") -> Space:
             _fail(path, f"cells[{k}].{clash[0]}", "is also set by base or swept; a cell may only set keys nothing else sets")
     space = Space(path, tuple(parameters), base, seeds, objective, first_seed, tuple(dict(c) for c in cells))
     try:
-        from sweeps.runner import Objective
+        from sweeps.objective import Objective
         Objective(**objective)
     except ConfigError as error:
         _fail(path, "objective", str(error))

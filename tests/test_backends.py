@@ -23,7 +23,7 @@ def test_a_backend_that_does_not_exist_fails_before_compiling(capsys):
     from netaif_jax import api
     with pytest.raises(ConfigError, match="'env.backend'|'backend'"):
         api.resolve_config(**{"env.backend": "physx"})
-    from netaif_jax.cli import main
+    from experiments.cli.main import main
     assert main(["run", "--backend", "bullet", "--envs", "1", "--iterations", "10", "--out", "/dev/null/x"]) == 2
     assert "'backend' = 'bullet'" in capsys.readouterr().err
     from baselines import train

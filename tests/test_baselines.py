@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import envs
-from baselines import compat, evaluate, pd
+from baselines import compat, evaluate, methods, pd
 from envs.valve.config import SHAPES, ValveConfig
 from netaif_jax.config import ControlLawConfig
 
@@ -43,7 +43,8 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     import json
     import shutil
     from baselines import models
-    from netaif_jax import checkpoint, cli
+    from netaif_jax import checkpoint
+    from experiments.cli import main as cli
     out = tmp_path / "ppo"
     # num_evals=1: brax evaluates once, after training. With 2 it also evaluates before training
     # and compiles its eval unroll a second time (measured: +28-50 s of a cold 2-core run).
@@ -89,11 +90,11 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     overrides = {**summary["config"]["hyperparameters"], "num_timesteps": 2000}
     logs = []
     train_env = envs.make("valve", ValveConfig.from_dict(summary["config"]["train_env"]))
-    _, resumed, _, _, curve, _ = resumable.train("ppo", train_env, 0, overrides, str(stopped), segment_steps=1000,
+    _, resumed, _, _, curve, _ = resumable.train(methods.get("ppo"), train_env, 0, overrides, str(stopped), segment_steps=1000,
                                                  log=logs.append)
     assert logs[0] == "[ppo] resuming after segment 1 of 2 (1,000 env steps)" and "segment 2/2 done" in logs[-1]
     assert [p["env_steps"] for p in curve] == [1000, 2000]
-    template = models.params_template("ppo", env.observation_size, env.action_size, True,
+    template = models.params_template(methods.get("ppo"), env.observation_size, env.action_size, True,
                                       summary["config"]["hyperparameters"]["network"])
     straight, record = checkpoint.restore_policy(str(out / "policy_checkpoint"), template)
     assert record["step"] == 2000 and record["segments_done"] == 2
@@ -101,16 +102,17 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # Resuming under another config is refused before training, naming what differs.
     with pytest.raises(Exception, match="learning_rate"):
-        resumable.train("ppo", train_env, 0, {**overrides, "learning_rate": 0.01}, str(stopped), segment_steps=1000)
+        resumable.train(methods.get("ppo"), train_env, 0, {**overrides, "learning_rate": 0.01}, str(stopped), segment_steps=1000)
 
 
 def test_training_plan_follows_brax_rounding_up_to_whole_iterations():
     from baselines import rl
+    ppo, sac = methods.get("ppo"), methods.get("sac")
     # Playground's Panda PPO setting: 8M asked, 5 evaluations -> 4 epochs of 13 iterations of 163,840.
-    plan = rl.training_plan("ppo", rl.hyperparameters("ppo", {"num_timesteps": 8_000_000}))
+    plan = rl.training_plan(ppo, rl.hyperparameters(ppo, {"num_timesteps": 8_000_000}))
     assert plan == {"env_steps_per_iteration": 163_840, "iterations": 52, "env_steps": 8_519_680,
                     "prefill_env_steps": 0}
-    sac = rl.training_plan("sac", rl.hyperparameters("sac", {"num_timesteps": 10_000, "num_envs": 128,
+    sac = rl.training_plan(sac, rl.hyperparameters(sac, {"num_timesteps": 10_000, "num_envs": 128,
                                                              "min_replay_size": 1000, "num_evals": 3}))
     # prefill ceil(1000 / 128) = 8 actor steps of 128; then 2 epochs of ceil(8976 / 256) = 36.
     assert sac == {"env_steps_per_iteration": 128, "iterations": 72, "env_steps": 1024 + 72 * 128,
@@ -126,7 +128,7 @@ def test_training_plan_follows_brax_rounding_up_to_whole_iterations():
     (["ppo", "--timesteps", "2000000", "--envs", "16", "--train-env-set", "target_spread_deg=-3"], "'target_spread_deg'"),
 ])
 def test_a_request_brax_would_round_far_up_is_refused_before_compiling(tmp_path, capsys, argv, needle):
-    from netaif_jax import cli
+    from experiments.cli import main as cli
     code = cli.main(["baseline", *argv, "--out", str(tmp_path / "run")])
     err = capsys.readouterr().err
     assert code == 2 and needle in err, err

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 import envs
-from baselines import evaluate, models, rl
+from baselines import evaluate, methods, models, rl
+from baselines.agents import ppo, sac
 from envs.valve.config import ValveConfig
 
 CONFIG = ValveConfig(shape="mixed", case="A", deviation=0.75)
@@ -38,25 +39,27 @@ def env():
                                     pytest.param("sac-her-noise", marks=pytest.mark.slow)])
 def test_sac_family_trains_and_evaluates_through_the_shared_harness(env, method):
     seen = []
-    if "her" in method:   # HER as the paper ran it: the sparse reward
+    method = methods.get(method)
+    if method.hindsight_relabelling:   # HER as the paper ran it: the sparse reward
         env = envs.make("valve", CONFIG.replace(reward="sparse"))
     make_policy, params, hyper, wall_s = rl.train(
         method, env, seed=0, overrides=TINY_SAC, progress=lambda step, metrics: seen.append((step, dict(metrics))))
     assert seen[-1][0] >= 2000                                   # it really stepped the env that far
-    assert seen[-1][0] == rl.training_plan(method, {**rl.SAC_DEFAULTS, **TINY_SAC})["env_steps"]
+    assert seen[-1][0] == rl.training_plan(method, {**sac.DEFAULTS, **TINY_SAC})["env_steps"]
     assert np.isfinite(seen[-1][1]["eval/episode_reward"])
-    assert ("ou_noise" in hyper) == method.endswith("noise")
-    assert ("her_probability" in hyper) == ("her" in method)
-    assert rl.param_bytes(params) > 10_000 and wall_s > 0
-    result = evaluate.evaluate(CONFIG, rl.policy_for_evaluation(make_policy, params), lambda key: key,
+    assert ("ou_noise" in hyper) == method.name.endswith("noise")
+    assert ("her_probability" in hyper) == ("her" in method.name)
+    assert models.param_bytes(params) > 10_000 and wall_s > 0
+    result = evaluate.evaluate(CONFIG, models.policy_for_evaluation(make_policy, params), lambda key: key,
                                n_envs=3, iterations=20, key=jax.random.PRNGKey(1), tolerance_deg=0.5, env=env)
     assert result["final_error_deg"].shape == (3,) and np.isfinite(result["final_error_deg"]).all()
     assert sorted(result["shape_id"].tolist()) == [0, 1, 2]
 
 
-@pytest.mark.parametrize("method, defaults", [("ppo", rl.PPO_DEFAULTS), ("sac", rl.SAC_DEFAULTS)])
+@pytest.mark.parametrize("method, defaults", [("ppo", ppo.DEFAULTS), ("sac", sac.DEFAULTS)])
 def test_training_flop_estimate_counts_inference_and_updates(method, defaults):
     obs, act = 36, 7
+    method = methods.get(method)
     one = models.training_flops(method, defaults, obs, act)
     double = models.training_flops(method, {**defaults, "num_timesteps": 2 * defaults["num_timesteps"]}, obs, act)
     assert one["updates"] > 0 and one["per_env_step_flops"] > 2 * 36 * 32  # at least the first layer
@@ -75,7 +78,7 @@ def test_sac_trains_in_segments_through_brax_s_checkpoint_restore(env, tmp_path)
     from baselines import resumable
     from netaif_jax import checkpoint
     overrides = {**TINY_SAC, "num_timesteps": 4096}
-    _, params, hyper, _, curve, plan = resumable.train("sac", env, 0, overrides, str(tmp_path), segment_steps=2048,
+    _, params, hyper, _, curve, plan = resumable.train(methods.get("sac"), env, 0, overrides, str(tmp_path), segment_steps=2048,
                                                        log=lambda text: None)
     assert plan["segments"] == 2 and [p["prefill_env_steps"] for p in plan["per_segment"]] == [256, 256]
     assert curve[-1]["env_steps"] == plan["env_steps"] == checkpoint.latest_step(str(tmp_path / "policy_checkpoint"))
@@ -86,7 +89,7 @@ def test_sac_trains_in_segments_through_brax_s_checkpoint_restore(env, tmp_path)
     # What segment 3 would restore: this policy, as brax's own loader reads it back, with the
     # device axis brax's replicated training state needs.
     from brax.training.agents.sac import checkpoint as sac_checkpoint
-    restore = resumable._restore_arguments("sac", params, str(tmp_path), env, rl.hyperparameters("sac", overrides), 2)
+    restore = sac.restore_arguments(params, str(tmp_path), env, rl.hyperparameters(methods.get("sac"), overrides), 2)
     loaded = sac_checkpoint.load(restore["restore_checkpoint_path"])
     for saved, trained in zip(jax.tree_util.tree_leaves(loaded[1]), jax.tree_util.tree_leaves(params[1])):
         assert saved.shape == (jax.local_device_count(),) + np.shape(trained)

@@ -17,7 +17,8 @@ import pandas as pd
 import pytest
 
 from envs.config_util import ConfigError
-from netaif_jax import checkpoint, cli, rollout
+from experiments.cli import main as cli
+from netaif_jax import checkpoint, rollout
 from netaif_jax.config import RunConfig
 
 ARGS = ["run", "--shape", "square", "--envs", "2", "--iterations", "100", "--chunk", "50", "--seed", "5",

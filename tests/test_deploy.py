@@ -21,7 +21,9 @@ import pytest
 
 from envs.valve import native
 from envs.valve.env import FINGER_SPEED_M_PER_STEP
-from netaif_jax import checkpoint, cli, control_laws, deploy, export, network, rollout, sim_to_sim
+from experiments import sim_to_sim
+from experiments.cli import main as cli
+from netaif_jax import checkpoint, control_laws, deploy, export, network, rollout
 from netaif_jax.config import RunConfig
 
 TRAIN = RunConfig(envs=2, iterations=1000, chunk=50, seed=0)

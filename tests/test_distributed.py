@@ -24,7 +24,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RUN = ["run", "--shape", "all", "--envs", "8", "--iterations", "40", "--chunk", "10", "--seed", "5",
        "--exact", "--quiet", "--json"]
 COLUMNS = ["env", "shape", "final_error_deg", "converged", "iterations_to_convergence", "resets_total", "failed"]
-CLI = "import sys; from netaif_jax import cli; sys.exit(cli.main(sys.argv[1:]))"
+CLI = "import sys; from experiments.cli.main import main; sys.exit(main(sys.argv[1:]))"
 TIMEOUT_S = 600
 
 

@@ -332,7 +332,7 @@ def test_bad_env_config_fails_before_building_a_model(monkeypatch):
 
 
 def test_cli_rejects_unknown_shape_with_exit_code_2(capsys):
-    from netaif_jax.cli import main
+    from experiments.cli.main import main
     code = main(["env", "check", "--shape", "hexagon"])
     captured = capsys.readouterr()
     assert code == 2
@@ -451,7 +451,7 @@ def test_physics_presets_resolve_record_and_switch():
 
 # ----- j) `netaif env info --json` ------------------------------------------------------------------
 def test_cli_env_info_json(capsys):
-    from netaif_jax.cli import main
+    from experiments.cli.main import main
     code = main(["env", "info", "--shape", "circle", "--json"])
     captured = capsys.readouterr()
     assert code == 0

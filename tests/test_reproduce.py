@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from envs.config_util import ConfigError  # noqa: E402
-from netaif_jax import reproduce  # noqa: E402
+from experiments import reproduce  # noqa: E402
 
 SECTIONS = ("## Tables 1-2", "## Table 3", "## Table 4", "## Fig. 6", "### Table 5", "### Table 6",
             "## Table 7", "## Table 8")
@@ -25,7 +25,7 @@ PLACEHOLDERS = re.compile(r"\b(nan|none|null|todo|tbd|placeholder|xxx)\b", re.IG
 
 @pytest.fixture(scope="module")
 def tiny_report(tmp_path_factory):
-    from netaif_jax.cli import main
+    from experiments.cli.main import main
     out = str(tmp_path_factory.mktemp("reproduce"))
     assert main(["reproduce", "--size", "tiny", "--out", out]) == 0
     with open(os.path.join(out, "REPORT.md")) as f:
@@ -98,7 +98,7 @@ def test_report_pngs_open_and_raw_results_are_complete(tiny_report):
 
 
 def test_reproduce_config_errors_name_field_value_and_rule(capsys, tmp_path):
-    from netaif_jax.cli import main
+    from experiments.cli.main import main
     with pytest.raises(ConfigError, match="'size' = 'huge'.*'full', 'quick', 'tiny'"):
         reproduce.preset("huge")
     with pytest.raises(ConfigError, match="'deviations'.*0.75"):
@@ -133,7 +133,7 @@ def test_an_interrupted_reproduction_resumes_with_the_same_numbers(tiny_report, 
     and every stored result equals the uninterrupted run's. A different config is refused."""
     import shutil
     import pandas as pd
-    from netaif_jax.cli import main
+    from experiments.cli.main import main
     out, _ = tiny_report
     copy = str(tmp_path / "resumed")
     shutil.copytree(out, copy)

@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from netaif_jax import cli, metrics, rollout
+from experiments.cli import main as cli
+from netaif_jax import metrics, rollout
 from netaif_jax.config import RunConfig
 
 ARGS = ["run", "--shape", "all", "--envs", "3", "--iterations", "40", "--chunk", "20", "--seed", "3",

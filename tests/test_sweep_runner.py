@@ -15,7 +15,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from netaif_jax import cli, rollout
+from experiments.cli import main as cli
+from netaif_jax import rollout
 from sweeps import runner, space as space_lib, strategies
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -135,7 +136,7 @@ def _sweep_subprocess(space_path: str, out, devices: int) -> dict:
     """`netaif sweep` in its own process on `devices` forced host devices, exact CPU mode."""
     env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}",
            "JAX_PLATFORMS": "cpu", "NETAIF_JAX_EXACT": "1"}
-    code = "import sys; from netaif_jax import cli; sys.exit(cli.main(sys.argv[1:]))"
+    code = "import sys; from experiments.cli.main import main; sys.exit(main(sys.argv[1:]))"
     done = subprocess.run([sys.executable, "-c", code, "sweep", space_path, "--batch-trials", "4",
                            "--devices", str(devices), "--quiet", "--json", "--out", str(out)],
                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)

@@ -3,19 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
 import sys
 
 
-BACKEND_HELP = ("physics: mujoco (native C engine, the CPU default), mjx (the GPU default) or auto; "
-                "recorded resolved in config.json and summary.json")
-
-
-def _parse_value(text: str):
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
+from experiments.cli.common import BACKEND_HELP
 
 
 def run_config_from_args(args):
@@ -44,7 +35,8 @@ def run_config_from_args(args):
         if not sep:
             from envs.config_util import fail
             fail(assignment, assignment, "--set takes KEY=VALUE, e.g. network.threshold=0.3")
-        changes[key] = _parse_value(value)
+        from envs.config_util import parse_value
+        changes[key] = parse_value(value)
     return base.replace(**changes)
 
 
@@ -61,7 +53,7 @@ def _check_checkpoint_every(args, run) -> None:
 def cmd_run(args) -> int:
     run = run_config_from_args(args)
     _check_checkpoint_every(args, run)
-    from netaif_jax import api, runtime
+    from netaif_jax import api, metrics, runtime
     runtime.configure(exact=args.exact or None)
     process_id = 0
     if args.distributed:
@@ -79,32 +71,8 @@ def cmd_run(args) -> int:
     if args.json:
         print(json.dumps(result.summary, indent=2, sort_keys=True))
     else:
-        print(format_table(result.summary))
+        print(metrics.format_table(result.summary))
     return 0
-
-
-def format_table(summary: dict) -> str:
-    net = summary["network"]
-    return format_rows(summary) + (
-        f"\nnetwork: {net['nodes']} nodes, {net['connections']} connections, {net['bytes']} bytes; "
-        f"wall {summary['wall_s']:.1f} s (+{summary['compile_s']:.1f} s compile), "
-        f"{summary['env_steps_per_s']:.0f} env steps/s on {summary['device']}")
-
-
-def format_rows(summary: dict) -> str:
-    """The per-shape result table every method prints at the end of a run."""
-    rows = [("all", summary)] + list(summary.get("per_shape", {}).items())
-    from netaif_jax import metrics
-    failures = [name for name in metrics.FAILURE_CLASSES[1:] if "failure_classes" in summary]
-    lines = [f"{'shape':<9}{'envs':>6}{'median err':>12}{'p95 err':>10}{'accuracy':>10}"
-             f"{'converged':>11}{'iters (median)':>16}" + "".join(f"{name:>17}" for name in failures)]
-    for name, s in rows:
-        it = s["iterations_to_convergence"]["median"]
-        lines.append(f"{name:<9}{s['envs']:>6}{s['final_error_deg']['median']:>11.3f}°"
-                     f"{s['final_error_deg']['p95']:>9.3f}°{s['accuracy_pct']:>9.2f}%"
-                     f"{100 * s['converged_fraction']:>10.1f}%{('-' if it is None else f'{it:.0f}'):>16}"
-                     + "".join(f"{100 * s['failure_classes'][f]:>17.1f}%" for f in failures))
-    return "\n".join(lines)
 
 
 def add_commands(sub) -> None:

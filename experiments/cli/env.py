@@ -1,14 +1,9 @@
-"""The `netaif` command line: thin argparse front ends over the library's pure functions.
-
-Every subcommand validates its config before importing or compiling anything heavy, and
-prints JSON with --json (stdout stays clean of library chatter).
-"""
+"""`netaif env info` (sizes, timesteps, actuators, contacts) and `netaif env check` (a
+random-action rollout: finiteness, shapes, property spreads, speed)."""
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
 
 
@@ -109,10 +104,7 @@ def cmd_env_check(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="netaif", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def add_commands(sub) -> None:
     env = sub.add_parser("env", help="inspect and check the valve environment")
     env_sub = env.add_subparsers(dest="env_command", required=True)
 
@@ -132,31 +124,3 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--deviation", type=float, default=0.0)
     check.add_argument("--seed", type=int, default=0)
     check.set_defaults(func=cmd_env_check)
-
-    from netaif_jax import cli_run
-    cli_run.add_commands(sub)
-    from netaif_jax import cli_deploy
-    cli_deploy.add_commands(sub)
-    from baselines import cli as baseline_cli
-    baseline_cli.add_commands(sub)
-    from sweeps import cli as sweep_cli
-    sweep_cli.add_commands(sub)
-    from netaif_jax import reproduce
-    reproduce.add_commands(sub)
-    return parser
-
-
-def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    from envs.config_util import ConfigError
-    from netaif_jax.deploy import ArtifactError
-    try:
-        return args.func(args)
-    except (ConfigError, ArtifactError) as error:
-        print(f"netaif: error: {error}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,4 +1,6 @@
-"""`netaif baseline {ppo,sac,pd}`: train (where the method trains), checkpoint, evaluate, summarize.
+"""`netaif baseline METHOD` (train where the method trains, checkpoint, evaluate, summarize) and
+`netaif rl-grid` (labelled method configs x training seeds), over `baselines.train` and
+`baselines.grid`.
 
 The evaluation is the shared harness (baselines/evaluate.py) on the same env config, with
 the same metrics and summary keys as `netaif run`, plus training_iterations,
@@ -10,11 +12,12 @@ from __future__ import annotations
 import json
 import os
 
-METHODS = ("ppo", "sac", "sac-noise", "sac-her", "sac-her-noise", "pd")
+from experiments.cli.common import BACKEND_HELP, field_overrides
 
 
 def cmd_baseline(args) -> int:
     from baselines.api import train
+    from netaif_jax.metrics import format_rows
     overrides = {k: json.loads(v) for k, v in (a.split("=", 1) for a in args.set or [])}
     summary = train(args.method, shape=args.shape, task=args.task, case=args.case, deviation=args.deviation,
                     timesteps=args.timesteps, envs=args.envs, episode_length=args.episode_length,
@@ -22,9 +25,8 @@ def cmd_baseline(args) -> int:
                     eval_deviation=args.eval_deviation, tolerance_deg=args.tolerance_deg, seed=args.seed,
                     overrides=overrides, out=args.out, reward=args.reward, backend=args.backend,
                     segment_steps=args.segment_steps, eval_seed=args.eval_seed,
-                    env_overrides=_fields(args.env_set or []),
-                    train_env_overrides=_fields(args.train_env_set or []))
-    from netaif_jax.cli_run import format_rows
+                    env_overrides=field_overrides(args.env_set or []),
+                    train_env_overrides=field_overrides(args.train_env_set or []))
     print(format_rows(summary))
     for case, block in summary["per_case"].items():
         print(f"case {case} at deviation {summary['config']['eval_deviation']:g}: accuracy "
@@ -37,26 +39,12 @@ def cmd_baseline(args) -> int:
     return 0
 
 
-def _fields(pairs) -> dict:
-    """["shaping.grip_cost_per_m=50", ...] -> {"shaping.grip_cost_per_m": 50}, values as `netaif run --set`."""
-    from netaif_jax.cli_run import _parse_value
-    return {key: _parse_value(value) for key, value in (pair.split("=", 1) for pair in pairs)}
-
-
-def _write_summary(out: str, summary: dict) -> None:
-    """summary.json, replaced atomically (a reader never sees half a file)."""
-    path = os.path.join(out, "summary.json")
-    with open(path + ".tmp", "w") as f:
-        json.dump(summary, f, indent=2, sort_keys=True, default=str)
-    os.replace(path + ".tmp", path)
-
-
 def add_commands(sub) -> None:
+    from baselines import methods
     p = sub.add_parser("baseline", help="train and evaluate a baseline (ppo, sac, pd) on the valve env")
-    p.add_argument("method", help=", ".join(METHODS))
+    p.add_argument("method", help=", ".join(methods.NAMES))
     p.add_argument("--shape", default="mixed")
     p.add_argument("--task", default="turn")
-    from netaif_jax.cli_run import BACKEND_HELP
     p.add_argument("--backend", default="auto", help=BACKEND_HELP)
     p.add_argument("--case", default="default")
     p.add_argument("--deviation", type=float, default=0.0)
@@ -86,5 +74,24 @@ def add_commands(sub) -> None:
                    "e.g. network={\"value_hidden_layer_sizes\":[128,128]})")
     p.add_argument("--out", default="runs/baseline")
     p.set_defaults(func=cmd_baseline)
+    add_grid_commands(sub)
+
+
+def cmd_rl_grid(args) -> int:
     from baselines import grid
-    grid.add_commands(sub)
+    spec = grid.load_spec(args.spec)   # a wrong field fails here, before anything compiles
+    from netaif_jax import runtime
+    runtime.configure()
+    frame = grid.run(spec, args.out, only=args.only, seeds=args.seeds)
+    with open(os.path.join(args.out, "summary.md")) as f:
+        print(f.read())
+    return 0 if len(frame) else 1
+
+
+def add_grid_commands(sub) -> None:
+    p = sub.add_parser("rl-grid", help="train and evaluate RL method configs x training seeds (resumable)")
+    p.add_argument("--spec", required=True, help="grid spec, JSON or YAML (baselines/grid.py GridSpec)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--only", nargs="*", default=None, metavar="LABEL", help="run only these labels")
+    p.add_argument("--seeds", nargs="*", type=int, default=None, metavar="SEED", help="run only these training seeds")
+    p.set_defaults(func=cmd_rl_grid)

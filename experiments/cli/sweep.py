@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 import sys
 
+from experiments.cli.common import BACKEND_HELP
+
 
 def cmd_sweep(args) -> int:
     from sweeps import api, runner, space as space_lib
@@ -44,7 +46,6 @@ def add_commands(sub) -> None:
     p = sub.add_parser("sweep", help="vectorized hyperparameter sweep over a YAML/JSON search space")
     p.add_argument("space", help="search space file (see sweeps/spaces/)")
     p.add_argument("--strategy", default="grid", help=", ".join(STRATEGIES))
-    from netaif_jax.cli_run import BACKEND_HELP
     p.add_argument("--backend", default=None, help=BACKEND_HELP + " (default: the space's base, else auto)")
     p.add_argument("--trials", type=int, default=0, help="configurations to draw (random, optuna, halving)")
     p.add_argument("--batch-trials", dest="batch_trials", type=int, default=64,

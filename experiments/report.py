@@ -15,7 +15,7 @@ import numpy as np
 
 from envs.valve.config import SHAPES
 from netaif_jax import metrics
-from netaif_jax.reproduce import TEST_GRID, TESTS, ReproduceConfig
+from experiments.protocol import TEST_GRID, TESTS, ReproduceConfig
 from sweeps import bisection
 
 TARGET_DEG = 45.0

@@ -1,0 +1,20 @@
+"""What several `netaif` subcommands share: flag help and the FIELD=VALUE override parser."""
+
+from __future__ import annotations
+
+from typing import Dict, Sequence
+
+BACKEND_HELP = ("physics: mujoco (native C engine, the CPU default), mjx (the GPU default) or auto; "
+                "recorded resolved in config.json and summary.json")
+
+
+def field_overrides(pairs: Sequence[str]) -> Dict:
+    """["shaping.grip_cost_per_m=50", ...] -> {"shaping.grip_cost_per_m": 50}, values as `netaif run --set`."""
+    from envs.config_util import fail, parse_value
+    out = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            fail(pair, pair, "takes FIELD=VALUE, e.g. shaping.grip_cost_per_m=50")
+        out[key] = parse_value(value)
+    return out
