@@ -216,11 +216,14 @@ def grid_env(env_config, grid: Dict[str, np.ndarray]):
 
 def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunConfig,
                       rows: Sequence[Tuple[Cell, int]], log) -> Tuple[dict, dict]:
-    """(per-env results, info) of PD (run_dir None) or a trained RL run folder on `rows`."""
+    """(per-env results, info) of PD (run_dir None) or a trained RL run folder on `rows` (any
+    cells: Fig. 6's cases and deviations, and Tables 5-6's disturbance rows)."""
     import jax
     import jax.numpy as jnp
     from baselines import evaluate
-    env_config = base.env.replace(shape="mixed", case="default", deviation=0.0)
+    # The batch env NetAIF's grid runs (the grids' largest disturbances, each env scaling them,
+    # and the filter stages per env), so a baseline meets exactly the rows NetAIF meets.
+    env_config = netaif_run_config(cfg, base, len(rows)).env
     grid = grid_arrays(cfg, rows, len(rows))
     env = grid_env(env_config, grid)
     if run_dir is None:
@@ -237,7 +240,7 @@ def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunCon
                 "run_dir": run_dir}
     key = jax.random.PRNGKey(cfg.seed + 17)
     result = evaluate.evaluate(env_config, policy, init_state, len(rows), cfg.iterations, key,
-                               cfg.tolerance_deg, env=env)
+                               cfg.tolerance_deg, env=env, experiment=grid, grasp_lost_m=base.grasp_lost_m)
     log(f"{info['method']}: {len(rows)} envs x {cfg.iterations} iterations in {result['wall_s']:.0f} s "
         f"(+{result['compile_s']:.0f} s compile)")
     info.update(wall_s=result["wall_s"], compile_s=result["compile_s"])

@@ -105,6 +105,15 @@ class NetworkConfig(_Config):
     # make (a 90 deg turn's wrist error needs 0.06 per 20 iterations, 63% of full speed), so a
     # working configuration is thrown out at every test while a far target is turned.
     essential_shrink_max: float = 0.02
+    # The essential tests under sensor noise (network.essential_noise; both off at 0, the tests
+    # then read the raw error): the tests read an exponentially smoothed error (factor alpha in
+    # [0, 1); the slow part of the error, as the valve turns), and a test fails only by more
+    # than essential_noise_margin x the tested error's noise sd, estimated per channel online
+    # over about essential_noise_window iterations. Without them, 2 deg of orientation noise
+    # redraws a working network every few iterations until the grasp is lost (issue 31).
+    essential_smoothing: float = 0.0
+    essential_noise_margin: float = 0.0
+    essential_noise_window: int = 50
 
     def __post_init__(self):
         if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:
@@ -144,6 +153,9 @@ class NetworkConfig(_Config):
         check_positive_int("network.essential_patience", self.essential_patience)
         check_range("network.essential_growth", self.essential_growth, 0.0)
         check_range("network.essential_shrink_max", self.essential_shrink_max, 0.0)
+        check_range("network.essential_smoothing", self.essential_smoothing, 0.0, 1.0, high_inclusive=False)
+        check_range("network.essential_noise_margin", self.essential_noise_margin, 0.0)
+        check_positive_int("network.essential_noise_window", self.essential_noise_window)
 
 
 @dataclasses.dataclass(frozen=True)

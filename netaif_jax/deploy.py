@@ -140,6 +140,10 @@ class Network:
         self.essential_patience = int(o.get("essential_patience", 1))
         self.essential_growth = f32(o.get("essential_growth", 0.0))
         self.essential_shrink_max = f32(o.get("essential_shrink_max", 0.0))
+        # network.essential_noise (files before the options: off)
+        self.essential_smoothing = f32(o.get("essential_smoothing", 0.0))
+        self.essential_noise_margin = f32(o.get("essential_noise_margin", 0.0))
+        self.essential_noise_rate = f32(1.0 / int(o.get("essential_noise_window", 50)))
         self.src = tensors["edge_src"].astype(np.intp)
         self.dst = tensors["edge_dst"].astype(np.intp)
         n_forward = int(np.sum(self.dst < self.n_hidden))  # edges into hidden nodes come first
@@ -165,6 +169,8 @@ class Network:
             "exported_essential_strikes", np.zeros(self.n_inputs, np.int32)).astype(np.int32)
         self.exported["essential_best"] = tensors.get(
             "exported_essential_best", np.full(self.n_inputs, np.inf, np.float32)).astype(np.float32)
+        for name in ("essential_smoothed", "error_previous", "error_before_previous", "noise_variance"):
+            self.exported[name] = tensors.get(f"exported_{name}", np.zeros(self.n_inputs, np.float32)).astype(np.float32)
         self.exported["refractory"] = zeros_if_empty(tensors["exported_refractory"].astype(np.int32))
         self.exported_iteration = int(manifest.get("exported_iteration", 0))
         self.rng = np.random.default_rng(seed)
@@ -189,6 +195,10 @@ class Network:
             self.reference = self.exported["essential_reference"].astype(np.float32).copy()
             self.strikes = self.exported["essential_strikes"].copy()
             self.best = self.exported["essential_best"].copy()
+            self.smoothed = self.exported["essential_smoothed"].copy()
+            self.previous = self.exported["error_previous"].copy()
+            self.before_previous = self.exported["error_before_previous"].copy()
+            self.noise_variance = self.exported["noise_variance"].copy()
             self.refractory = self.exported["refractory"].astype(np.int32).copy()
             self.iteration = self.exported_iteration
         else:
@@ -197,6 +207,10 @@ class Network:
             self.reference = np.zeros(self.n_inputs, np.float32)
             self.strikes = np.zeros(self.n_inputs, np.int32)
             self.best = np.full(self.n_inputs, np.inf, np.float32)
+            self.smoothed = np.zeros(self.n_inputs, np.float32)
+            self.previous = np.zeros(self.n_inputs, np.float32)
+            self.before_previous = np.zeros(self.n_inputs, np.float32)
+            self.noise_variance = np.zeros(self.n_inputs, np.float32)
             self.refractory = np.zeros(self.n_edges, np.int32)
             self.iteration = 0
         self.resets_total = 0
@@ -237,10 +251,11 @@ class Network:
         reset = np.greater(signal, self.threshold, out=self._reset)
         if self.test_interval:
             reset &= self.refractory == 0
+        tested, margin = self._essential_noise(inputs)
         if self.essential_test != "none":
             due = self.iteration > 0 and self.iteration % self.essential_interval == 0
             if due or self.essential_growth > 0:  # the growth bound is tested every iteration
-                reset |= self._essential(inputs, due)
+                reset |= self._essential(tested, due, margin)
         idx = reset.nonzero()[0]
         if idx.size:
             if candidates is None:
@@ -273,10 +288,34 @@ class Network:
         self.resets_total += self.resets_last
         return command
 
-    def _essential(self, inputs: np.ndarray, due: bool = True) -> np.ndarray:
+    def _essential_noise(self, inputs: np.ndarray):
+        """network.essential_noise: (the error the tests read [I], their noise margin [I]); updates
+        the smoothed error, the last two errors and the noise variance (every iteration)."""
+        alpha = self.essential_smoothing
+        one = np.float32(1.0)
+        smoothed = inputs.copy() if self.iteration == 0 or alpha <= 0 else (alpha * self.smoothed + (one - alpha) * inputs)
+        if self.iteration >= 2 and self.essential_noise_margin > 0:
+            second = inputs - np.float32(2.0) * self.previous + self.before_previous
+            self.noise_variance = (self.noise_variance + self.essential_noise_rate * (
+                second * second / np.float32(6.0) - self.noise_variance)).astype(np.float32)
+        self.smoothed = smoothed.astype(np.float32)
+        self.before_previous, self.previous = self.previous, inputs.copy()
+        if self.essential_noise_margin > 0:
+            passed = np.sqrt((one - alpha) / (one + alpha))
+            margin = (self.essential_noise_margin * passed * np.sqrt(self.noise_variance)).astype(np.float32)
+        else:
+            margin = np.zeros(self.n_inputs, np.float32)
+        return (self.smoothed if alpha > 0 else inputs), margin
+
+    def _essential(self, inputs: np.ndarray, due: bool = True, margin: Optional[np.ndarray] = None) -> np.ndarray:
         """Edges Ashby's essential-variable tests redraw at this iteration (see
-        network._essential_redraw): the interval test when `due`, the growth bound always."""
+        network._essential_redraw): the interval test when `due`, the growth bound always;
+        inputs: the error the tests read, margin: their noise margin (network.essential_noise)."""
         magnitude = np.abs(inputs)
+        margin = np.zeros(self.n_inputs, np.float32) if margin is None else margin
+        if self.essential_test == "network":
+            margin = np.full(self.n_inputs, np.linalg.norm(margin), np.float32)
+        floor = np.maximum(self.essential_floor, margin)
         bad = np.zeros(self.n_inputs, bool)
         if due:
             keep = np.float32(1.0) - self.essential_shrink
@@ -287,15 +326,15 @@ class Network:
                 return np.maximum(level, ref - self.essential_shrink_max) if self.essential_shrink_max > 0 else level
             if self.essential_test == "network":
                 norm = np.linalg.norm(inputs)
-                failed = np.full(self.n_inputs, (norm > self.essential_floor) & (norm > kept(np.linalg.norm(reference))))
+                failed = (norm > floor) & (norm > kept(np.linalg.norm(reference)) + margin)
             else:
-                failed = (magnitude > self.essential_floor) & (magnitude > kept(reference))
+                failed = (magnitude > floor) & (magnitude > kept(reference) + margin)
             self.strikes = np.where(failed, self.strikes + 1, 0).astype(np.int32)
             bad = self.strikes >= self.essential_patience
         size = np.full(self.n_inputs, np.linalg.norm(inputs), np.float32) if self.essential_test == "network" \
             else magnitude
         if self.essential_growth > 0:
-            bad = bad | ((size > self.essential_floor) & (size > (np.float32(1.0) + self.essential_growth) * self.best))
+            bad = bad | ((size > floor) & (size > (np.float32(1.0) + self.essential_growth) * self.best + margin))
         self.strikes[bad] = 0
         self.best = np.where(bad, size, np.minimum(self.best, size)).astype(np.float32)
         if self.essential_test == "network":

@@ -110,6 +110,10 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
         "exported_essential_reference": np.asarray(state.essential_reference, np.float32),
         "exported_essential_strikes": np.asarray(state.essential_strikes, np.int32),
         "exported_essential_best": np.asarray(state.essential_best, np.float32),
+        "exported_essential_smoothed": np.asarray(state.essential_smoothed, np.float32),
+        "exported_error_previous": np.asarray(state.error_previous, np.float32),
+        "exported_error_before_previous": np.asarray(state.error_before_previous, np.float32),
+        "exported_noise_variance": np.asarray(state.noise_variance, np.float32),
         "exported_refractory": (gather(blocks, state.refractory_ih, state.refractory_hh, state.refractory_ho)
                                 if run.network.test_interval else np.zeros(0)).astype(np.int32),
     }
@@ -125,7 +129,8 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
                     **{k: getattr(net, k) for k in ("threshold", "weight_scale", "output_gain", "command_limit", "hidden_clip",
                                                     "test_interval", "essential_interval", "essential_shrink",
                                                     "essential_floor", "essential_patience", "essential_growth",
-                                                    "essential_shrink_max")}},
+                                                    "essential_shrink_max", "essential_smoothing",
+                                                    "essential_noise_margin", "essential_noise_window")}},
         "control_law": {"task": env_cfg.task, **run.control_law.to_dict()},
         "kinematics": kinematics(experiment.env.mj_model, experiment.env.index),
         "observation": {"fields": [list(f) for f in OBSERVATION_FIELDS],

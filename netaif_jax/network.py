@@ -53,6 +53,9 @@ class NetworkParams:
     essential_patience: jax.Array  # [] int32
     essential_growth: jax.Array   # [] (0: the every-iteration growth test is off)
     essential_shrink_max: jax.Array  # [] cap on the progress an interval test asks for (0: none)
+    essential_smoothing: jax.Array  # [] EMA factor of the error the essential tests read (0: the raw error)
+    essential_noise_margin: jax.Array  # [] k: |error| within k x its noise sd counts as noise (0: off)
+    essential_noise_rate: jax.Array  # [] EMA rate of the noise-variance estimate (1 / essential_noise_window)
     uniselector_table: jax.Array  # [U] values a uniselector steps through
 
 
@@ -74,6 +77,10 @@ class NetworkState:
     essential_reference: jax.Array  # [I] |error| at the last essential-variable check
     essential_strikes: jax.Array  # [I] int32, essential tests failed in a row per channel
     essential_best: jax.Array     # [I] smallest |error| per channel since its last essential redraw
+    essential_smoothed: jax.Array  # [I] the smoothed error the essential tests read (essential_smoothing)
+    error_previous: jax.Array     # [I] the raw error of the last two iterations, for the noise estimate
+    error_before_previous: jax.Array  # [I]
+    noise_variance: jax.Array     # [I] running estimate of each error channel's white-noise variance
     iteration: jax.Array          # [] int32
     key: jax.Array                # this network's own PRNG key; step t uses fold_in(key, t)
     resets_total: jax.Array       # [] int32, weights redrawn so far
@@ -95,6 +102,8 @@ def make_params(config: NetworkConfig, topology: Topology, key: jax.Array) -> Ne
         essential_shrink=f32(config.essential_shrink), essential_floor=f32(config.essential_floor),
         essential_patience=jnp.asarray(config.essential_patience, jnp.int32),
         essential_growth=f32(config.essential_growth), essential_shrink_max=f32(config.essential_shrink_max),
+        essential_smoothing=f32(config.essential_smoothing), essential_noise_margin=f32(config.essential_noise_margin),
+        essential_noise_rate=f32(1.0 / config.essential_noise_window),
         uniselector_table=table)
 
 
@@ -135,7 +144,8 @@ def init_state(params: NetworkParams, key: jax.Array, choices: Choices) -> Netwo
         refractory_ho=zeros_int(shapes[2]),
         hidden=jnp.zeros(n_hidden), output=jnp.zeros(n_out), essential_reference=jnp.zeros(n_in),
         essential_strikes=zeros_int(n_in), essential_best=jnp.full(n_in, jnp.inf),
-        iteration=jnp.zeros((), jnp.int32), key=k_run,
+        essential_smoothed=jnp.zeros(n_in), error_previous=jnp.zeros(n_in), error_before_previous=jnp.zeros(n_in),
+        noise_variance=jnp.zeros(n_in), iteration=jnp.zeros((), jnp.int32), key=k_run,
         resets_total=jnp.zeros((), jnp.int32), resets_last=jnp.zeros((), jnp.int32))
 
 
@@ -167,13 +177,53 @@ def _kept_level(params: NetworkParams, reference: jax.Array) -> jax.Array:
                      jnp.maximum(level, reference - params.essential_shrink_max), level)
 
 
-def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Array,
+class EssentialNoise(NamedTuple):
+    """What the essential tests read this iteration, and the state that carries it."""
+
+    tested: jax.Array             # [I] the error the tests read: raw, or smoothed
+    margin: jax.Array             # [I] k x the tested error's noise sd (zeros when the margin is off)
+    smoothed: jax.Array           # [I] new NetworkState.essential_smoothed
+    noise_variance: jax.Array     # [I] new NetworkState.noise_variance
+
+
+def essential_noise(params: NetworkParams, state: NetworkState, inputs: jax.Array) -> EssentialNoise:
+    """The error the essential tests read, and the noise margin they allow it.
+
+    Ashby's essential-variable test asks whether an error has shrunk (or grown); on a noisy
+    error it answers with the noise, and redraws a working network. Two options, both off at 0:
+    - essential_smoothing alpha: the tests read s_t = alpha s_(t-1) + (1 - alpha) e_t (from
+      e_0), the error's slow part;
+    - essential_noise_margin k: each channel's white-noise sd is estimated online from the
+      raw error's second differences (var(e_t - 2 e_(t-1) + e_(t-2)) = 6 sd^2 for white
+      noise, which a smooth trend barely moves), scaled to the tested error (the EMA passes
+      sqrt((1 - alpha) / (1 + alpha)) of it), and a test fails only by more than k x that sd.
+    With both at 0 the tests read exactly the raw error with no margin (the same floats).
+    """
+    alpha = params.essential_smoothing
+    # Off, the state stays exactly the raw error and zero (no rounding of its own to differ).
+    smoothed = jnp.where((state.iteration == 0) | (alpha <= 0), inputs,
+                         alpha * state.essential_smoothed + (1.0 - alpha) * inputs)
+    second_difference = inputs - 2.0 * state.error_previous + state.error_before_previous
+    variance = jnp.where((state.iteration >= 2) & (params.essential_noise_margin > 0),
+                         state.noise_variance + params.essential_noise_rate * (
+                             second_difference ** 2 / 6.0 - state.noise_variance),
+                         state.noise_variance)
+    passed = jnp.sqrt((1.0 - alpha) / (1.0 + alpha))
+    margin = jnp.where(params.essential_noise_margin > 0,
+                       params.essential_noise_margin * passed * jnp.sqrt(variance), 0.0)
+    tested = jnp.where(alpha > 0, smoothed, inputs)
+    return EssentialNoise(tested, margin, smoothed, variance)
+
+
+def _essential_redraw(params: NetworkParams, state: NetworkState, noise: EssentialNoise,
                       choices: Choices):
     """Ashby's essential-variable test: which weights to redraw now ([I,H], [H,H], [H,O] bools),
-    the new reference [I], strike counts [I] and best |error| since each channel's redraw [I]."""
+    the new reference [I], strike counts [I] and best |error| since each channel's redraw [I].
+    The tests read noise.tested and fail only by more than noise.margin (essential_noise)."""
     n_in, n_hidden = params.mask_ih.shape
     n_out = params.mask_ho.shape[1]
     due = (state.iteration > 0) & (state.iteration % params.essential_interval == 0)
+    inputs = noise.tested
     magnitude = jnp.abs(inputs)
     if choices.essential_test == "none":
         no = jnp.zeros((), bool)
@@ -182,12 +232,17 @@ def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Ar
             state.essential_best
     reference = jnp.where(due, magnitude, state.essential_reference)
     if choices.essential_test == "network":
+        margin = jnp.linalg.norm(noise.margin)
+    else:
+        margin = noise.margin                                                # [I]
+    floor = jnp.maximum(params.essential_floor, margin)   # = essential_floor with the margin off
+    if choices.essential_test == "network":
         norm = jnp.linalg.norm(inputs)
-        failed = (norm > params.essential_floor) & (norm > _kept_level(params, jnp.linalg.norm(state.essential_reference)))
+        failed = (norm > floor) & (norm > _kept_level(params, jnp.linalg.norm(state.essential_reference)) + margin)
         failed = jnp.broadcast_to(failed, (n_in,))
     else:
-        failed = (magnitude > params.essential_floor) & (
-            magnitude > _kept_level(params, state.essential_reference))     # [I]
+        failed = (magnitude > floor) & (
+            magnitude > _kept_level(params, state.essential_reference) + margin)     # [I]
     # A test that passes clears the strikes; a redraw starts the count again.
     strikes = jnp.where(due, jnp.where(failed, state.essential_strikes + 1, 0), state.essential_strikes)
     bad = due & (strikes >= params.essential_patience)
@@ -196,8 +251,8 @@ def _essential_redraw(params: NetworkParams, state: NetworkState, inputs: jax.Ar
         size, best = jnp.broadcast_to(jnp.linalg.norm(inputs), (n_in,)), state.essential_best
     else:
         size, best = magnitude, state.essential_best
-    grew = (params.essential_growth > 0) & (size > params.essential_floor) & (
-        size > (1.0 + params.essential_growth) * best)
+    grew = (params.essential_growth > 0) & (size > floor) & (
+        size > (1.0 + params.essential_growth) * best + margin)
     bad = bad | grew
     strikes = jnp.where(bad, 0, strikes)
     best = jnp.where(bad, size, jnp.minimum(best, size))
@@ -264,7 +319,8 @@ def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Arra
     """
     inputs = prediction_error
     signals = associated_signals(state, inputs, choices)
-    essential, reference, strikes, best = _essential_redraw(params, state, inputs, choices)
+    noise = essential_noise(params, state, inputs)
+    essential, reference, strikes, best = _essential_redraw(params, state, noise, choices)
 
     masks = (params.mask_ih, params.mask_hh, params.mask_ho)
     weights = (state.w_ih, state.w_hh, state.w_ho)
@@ -298,6 +354,7 @@ def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Arra
         position_ih=new_pos[0], position_hh=new_pos[1], position_ho=new_pos[2],
         refractory_ih=new_ref[0], refractory_hh=new_ref[1], refractory_ho=new_ref[2],
         hidden=hidden, output=output, essential_reference=reference, essential_strikes=strikes,
-        essential_best=best,
+        essential_best=best, essential_smoothed=noise.smoothed, error_previous=inputs,
+        error_before_previous=state.error_previous, noise_variance=noise.noise_variance,
         iteration=state.iteration + 1, resets_total=state.resets_total + resets, resets_last=resets)
     return new_state, command

@@ -1,6 +1,6 @@
 """Which backend gets the grasped circle right? A physical check, both backends, one process.
 
-    python scripts/circle_check.py [--out docs/backends/circle_check.json]
+    python scripts/circle_check.py [--out docs/backends/circle_check.json] [--set scene.circle_geom=capsule ...]
 
 A grasped circular handle is turned slowly by the wrist alone (45 deg in 4.5 s, then held
 for 2 s), at a range of pad/handle friction coefficients mu. Rigid-body friction says how
@@ -41,13 +41,13 @@ def critical_friction(config) -> dict:
             "critical_friction": resistance_nm / (2.0 * squeeze_n * s.handle_half_width_m)}
 
 
-def run_backend(backend: str) -> dict:
+def run_backend(backend: str, overrides: dict) -> dict:
     import jax
     import jax.numpy as jnp
     import envs
     from envs.valve import randomization
     from envs.valve.config import CASES, SHAPES
-    env = envs.make("valve", shape="circle", backend=backend)
+    env = envs.make("valve", shape="circle", backend=backend, **overrides)
     n = len(FRICTIONS)
     keys = jax.random.split(jax.random.PRNGKey(0), n)
     # Case C scales friction by (1 - deviation): per-env deviations give per-env friction.
@@ -85,14 +85,14 @@ def run_backend(backend: str) -> dict:
     return {"backend": backend, "compile_s": compile_s, "wall_s": wall_s, "rows": rows}
 
 
-def contact_probe() -> dict:
+def contact_probe(overrides: dict) -> dict:
     """Both collision routines on one state: a circle squeezed by native MuJoCo to rest (200
     physics steps), then its pad-handle contacts from mj_forward and from mjx.forward."""
     import jax
     import mujoco
     import envs
     from envs.mjx_import import mjx
-    env = envs.make("valve", shape="circle", backend="mjx")
+    env = envs.make("valve", shape="circle", backend="mjx", **overrides)
     m, ix = env.mj_model, env.index
     d = mujoco.MjData(m)
     d.qpos[ix["arm_qpos"]] = env.grasp_qpos
@@ -121,16 +121,21 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=os.path.join("docs", "backends", "circle_check.json"))
     parser.add_argument("--backends", nargs="+", default=["mujoco", "mjx"])
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="ValveConfig override, dotted (e.g. scene.circle_geom=capsule, scene.impratio=100)")
     args = parser.parse_args()
+    from envs.config_util import parse_value
+    overrides = {key: parse_value(value) for key, value in (pair.split("=", 1) for pair in args.set)}
     from netaif_jax import runtime
     runtime.configure()
     import jax
     import mujoco
     from envs.valve.config import ValveConfig
-    theory = critical_friction(ValveConfig(shape="circle"))
+    theory = critical_friction(ValveConfig(shape="circle").replace(**overrides))
     results = {"theory": theory, "frictions": FRICTIONS, "turn_steps": TURN_STEPS, "hold_steps": HOLD_STEPS,
                "device": jax.devices()[0].device_kind, "jax": jax.__version__, "mujoco": mujoco.__version__,
-               "backends": [run_backend(b) for b in args.backends], "contacts": contact_probe()}
+               "overrides": overrides,
+               "backends": [run_backend(b, overrides) for b in args.backends], "contacts": contact_probe(overrides)}
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
     with open(args.out, "w") as f:
         json.dump(results, f, indent=1)

@@ -1,12 +1,17 @@
 """NetAIF's reliability on the paper's grid: converged share, errors and failure classes per cell.
 
-    python scripts/reliability.py --config CONFIG.json --out DIR [--label NAME] \
-        --stage table4=default,A:0.75,B:0.75,C:0.75:1024 --stage targets=default@10ccw,default@90cw:512
+    python scripts/reliability.py --config CONFIG.json --out DIR [--label NAME] [--method pd] \
+        --stage table4=default,A:0.75,B:0.75,C:0.75:1024 --stage targets=default@10ccw,default@90cw:512 \
+        --stage paper=location_circle=0.05,orientation_noise_C=20:32
 
-A cell is CASE[:DEVIATION][@TARGET{cw|ccw}] (the target defaults to the config's). Every cell
-of every stage is data (case, deviation, target, direction) in one compiled program
-(reproduce.NetaifGrid); a stage gives each shape of each of its cells SEEDS envs (after the
-last colon). Evaluation seeds come from `--first-seed` (default 0), apart from any sweep's
+A cell is CASE[:DEVIATION][@TARGET{cw|ccw}] (the target defaults to the config's), or a
+disturbance row of Tables 5-6, TEST=VALUE in the test's unit (m, deg, m/s, deg/s; TEST one of
+experiments.protocol.TESTS: location_circle, orientation_circle, location_walk,
+orientation_walk, location_noise_A/B/C, orientation_noise_A/B/C; the letter is the filter
+case). Every cell of every stage is data (case, deviation, target, direction, disturbance,
+filter) in one compiled program (reproduce.NetaifGrid; with --method pd the shared harness
+runs the PD controller on NetAIF's control-law error instead); a stage gives each shape of
+each of its cells SEEDS envs (after the last colon). Evaluation seeds come from `--first-seed` (default 0), apart from any sweep's
 (sweeps set `first_seed` in their space). Each finished stage is written to
 DIR/LABEL__STAGE.json at once; re-running the same command skips finished stages. Prints one
 row per cell and shape; DIR/summary.md collects every stage of every label.
@@ -28,8 +33,18 @@ from netaif_jax import runtime  # noqa: E402
 
 
 def parse_cell(text: str):
-    """CASE[:DEVIATION][@TARGET{cw|ccw}] -> reproduce.Cell."""
-    from experiments.reproduce import Cell
+    """CASE[:DEVIATION][@TARGET{cw|ccw}] or TEST=VALUE -> reproduce.Cell."""
+    from envs.config_util import check_choice, fail
+    from experiments.reproduce import TESTS, Cell
+    if "=" in text:
+        test, _, value = text.partition("=")
+        check_choice("stage cell test", test, tuple(TESTS))
+        try:
+            value = float(value)
+        except ValueError:
+            fail(f"stage cell {text!r}", value, "must be a number in the test's unit")
+        _, _, table, filter_case = TESTS[test]
+        return Cell(table, test, value=value, filter_case=filter_case)
     body, _, target = text.partition("@")
     case, _, deviation = body.partition(":")
     deviation = float(deviation or 0.0) if case != "default" else 0.0
@@ -55,8 +70,9 @@ def stage_rows(result, rows, default_target_deg, default_direction):
     keys = {}
     for i, (cell, shape_id) in enumerate(rows):
         target = (cell.target_deg, cell.direction) if cell.target_deg > 0 else (default_target_deg, default_direction)
-        keys.setdefault((cell.case, cell.deviation) + target + (shape_id,), []).append(i)
-    for (case, deviation, target_deg, direction, shape_id), index in keys.items():
+        test = (cell.test, cell.value) if cell.experiment != "fig6" else ("", 0.0)
+        keys.setdefault((cell.case, cell.deviation) + target + test + (shape_id,), []).append(i)
+    for (case, deviation, target_deg, direction, test, value, shape_id), index in keys.items():
         index = np.asarray(index)
         s = metrics.summarize(result["final_error_deg"][index], result["converged"][index],
                               result["iterations_to_convergence"][index], target_deg, result["failed"][index],
@@ -66,7 +82,7 @@ def stage_rows(result, rows, default_target_deg, default_direction):
         low, high = metrics.converged_interval(converged, len(index))
         errors = np.abs(np.asarray(result["final_error_deg"][index], np.float64))
         out.append({"case": case, "deviation": deviation, "target_deg": target_deg, "direction": direction,
-                    "shape": SHAPES[shape_id], "envs": s["envs"], "converged_fraction": s["converged_fraction"],
+                    "test": test, "test_value": value, "shape": SHAPES[shape_id], "envs": s["envs"], "converged_fraction": s["converged_fraction"],
                     "converged_ci95": [low, high],
                     "error_sd_deg": float(errors.std(ddof=1)) if errors.size > 1 else None,
                     "mean_error_deg": s["final_error_deg"]["mean"], "median_error_deg": s["final_error_deg"]["median"],
@@ -89,6 +105,8 @@ def markdown(stages) -> str:
                 r["converged_ci95"] = converged_interval(round(r["converged_fraction"] * r["envs"]), r["envs"])
             low, high = r["converged_ci95"]
             case = r["case"] if r["case"] == "default" else f"{r['case']} {r['deviation']:g}"
+            if r.get("test"):
+                case = f"{r['test']} {r['test_value']:g}"
             it = "-" if r["iterations_median"] is None else f"{r['iterations_median']:.0f}"
             lines.append(
                 f"| {stage['label']} | {stage.get('backend', 'mjx')} | {r['target_deg']:g}° {r['direction']} | {case} | {r['shape']} | {r['envs']} "
@@ -110,6 +128,8 @@ def main() -> int:
                         help="envs per compiled batch (0: the largest stage in one batch)")
     parser.add_argument("--set", action="append", metavar="KEY=VALUE",
                         help="override a field of the config, e.g. --set env.scene.physics_preset=legacy-10-iterations")
+    parser.add_argument("--method", default="netaif", choices=("netaif", "pd"),
+                        help="netaif (the config's network) or pd (the PD baseline on the config's control law)")
     parser.add_argument("--backend", default=None,
                         help="physics: mujoco (native, the CPU default), mjx or auto; recorded in every stage file")
     parser.add_argument("--out", required=True)
@@ -134,6 +154,8 @@ def main() -> int:
     from netaif_jax.config import resolve_backend
     base = resolve_backend(base.replace(**changes))   # a wrong field fails here, before any compile
     label = args.label or (os.path.splitext(os.path.basename(args.config))[0] if args.config else "defaults")
+    if args.method == "pd" and not args.label:
+        label = f"pd-{label}"
     os.makedirs(args.out, exist_ok=True)
     layouts = {name: reproduce.layout(cells, lambda cell: SHAPES, seeds) for name, cells, seeds in stages}
     batch = args.batch_envs or max(len(rows) for rows in layouts.values())
@@ -148,19 +170,29 @@ def main() -> int:
             continue
         rows = layouts[name]
         start = time.perf_counter()
-        if grid is None:  # one program pair for every stage
-            grid = reproduce.NetaifGrid(cfg, base, batch, log=lambda m: print(m, file=sys.stderr, flush=True))
-        compile_before = grid.compile_s
-        # Batch numbers fold into the run key: each stage draws its own seeds.
-        parts = [grid.evaluate(rows[i:i + batch], 1000 * number + k, f"{label} {name}")
-                 for k, i in enumerate(range(0, len(rows), batch))]
+        log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+        if args.method == "pd":   # the shared harness on the same rows; one program per stage size
+            import dataclasses
+            stage_cfg = dataclasses.replace(cfg, seed=args.first_seed + 1000 * number)
+            result, info = reproduce.evaluate_baseline(None, stage_cfg, base, rows, log)
+            parts, compile_before = [result], 0.0
+            grid_compile_s = info["compile_s"]
+        else:
+            if grid is None:  # one program pair for every stage
+                grid = reproduce.NetaifGrid(cfg, base, batch, log=log)
+            compile_before = grid.compile_s
+            # Batch numbers fold into the run key: each stage draws its own seeds.
+            parts = [grid.evaluate(rows[i:i + batch], 1000 * number + k, f"{label} {name}")
+                     for k, i in enumerate(range(0, len(rows), batch))]
+            grid_compile_s = grid.compile_s
         result = {k: np.concatenate([p[k] for p in parts]) for k in
                   ("final_error_deg", "converged", "iterations_to_convergence", "failed", "failure_class",
                    "grasp_lost_at")}
         stage = {"label": label, "stage": name, "cells": [c.__dict__ for c in cells], "seeds": seeds,
                  "first_seed": args.first_seed, "iterations": args.iterations,
                  "rows": stage_rows(result, rows, base.env.target_deg, base.env.direction),
-                 "compile_s": grid.compile_s - compile_before, "wall_s": time.perf_counter() - start,
+                 "method": args.method,
+                 "compile_s": grid_compile_s - compile_before, "wall_s": time.perf_counter() - start,
                  "envs": len(rows), "device": jax.devices()[0].device_kind, "backend": base.env.backend, "jax_version": jax.__version__,
                  "config": base.to_dict(), "command": " ".join(sys.argv)}
         with open(path + ".tmp", "w") as f:

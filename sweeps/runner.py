@@ -42,6 +42,7 @@ class Trial:
     config: RunConfig           # resolved: seed and padded hidden size set
     trial_id: str               # hash of the resolved config and seed
     config_id: str              # hash of the resolved config without the seed
+    cell: Dict[str, Any] = dataclasses.field(default_factory=dict)   # the space's cell it runs in
 
 
 def space_padding(space: space_lib.Space) -> int:
@@ -85,7 +86,8 @@ def make_trials(configs: Sequence[Dict[str, Any]], seeds: Sequence[int], padded_
             in_cell = resolved_config({**overrides, **cell}, padded_hidden, source) if cell else resolved
             for seed in seeds:
                 config = in_cell.replace(seed=int(seed))
-                trials.append(Trial(dict(overrides), int(seed), config, space_lib.trial_id(config, seed), config_id))
+                trials.append(Trial(dict(overrides), int(seed), config, space_lib.trial_id(config, seed), config_id,
+                                    dict(cell)))
     return trials
 
 
@@ -276,6 +278,7 @@ def rows_of(trial: Trial, results: Dict[str, np.ndarray], t: int, iterations_run
                if name != "converged"},
             "iterations_run": iterations_run, **counts,
             "overrides_json": json.dumps({k: strategies.encode(v) for k, v in trial.overrides.items()}, sort_keys=True),
+            "cell_json": json.dumps({k: strategies.encode(v) for k, v in trial.cell.items()}, sort_keys=True),
             "config_json": trial.config.to_json(),
             **{f"config.{k}": strategies.encode(v) for k, v in trial.overrides.items()},
             **extra,

@@ -123,6 +123,41 @@ def test_numpy_network_matches_jax_step_on_a_recorded_sequence(pipeline, native_
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+def test_numpy_network_matches_jax_with_the_essential_noise_options_on(pipeline, native_run):
+    """network.essential_noise's smoothing and margin, mirrored in the NumPy runtime: the same
+    redraws and commands on a noisy error sequence (the options set on both sides)."""
+    experiment = pipeline["experiment"]
+    index = json.loads(json.dumps(deploy.read_artifact(pipeline["artifact"])[0]["source"]))["env_index"]
+    params, state = export.one_network(experiment, pipeline["params"], pipeline["carry"], index)
+    params = params.replace(essential_smoothing=jnp.float32(0.8), essential_noise_margin=jnp.float32(2.0),
+                            essential_noise_rate=jnp.float32(0.05))
+    controller = deploy.Controller.load(pipeline["artifact"])
+    net = controller.network
+    net.essential_smoothing, net.essential_noise_margin, net.essential_noise_rate = (
+        np.float32(0.8), np.float32(2.0), np.float32(0.05))
+    rng = np.random.default_rng(5)
+    errors = (0.05 * rng.standard_normal((150, net.n_inputs)) + 0.02).astype(np.float32)
+
+    def body(s, e):
+        candidates = network.draw_candidates(params, s, experiment.choices)
+        s, command = network.apply(params, s, e, candidates, experiment.choices)
+        return s, (candidates, command)
+
+    final_state, (candidates, commands) = jax.jit(lambda s, e: jax.lax.scan(body, s, e))(state, jnp.asarray(errors))
+    _, _, blocks = export.edges(experiment.topology)
+    controller.reset(from_export=True)
+    resets = 0
+    for t in range(len(errors)):
+        values = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[:3]))
+        positions = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[3:]))
+        command = controller.step_error(errors[t], (values, positions))
+        resets += net.resets_last
+        np.testing.assert_allclose(command, np.asarray(commands[t]), rtol=1e-5, atol=1e-6)
+    assert resets == int(final_state.resets_total - state.resets_total) and resets > 0
+    np.testing.assert_allclose(net.noise_variance, np.asarray(final_state.noise_variance), rtol=1e-4)
+    np.testing.assert_allclose(net.smoothed, np.asarray(final_state.essential_smoothed), rtol=1e-5, atol=1e-7)
+
+
 def test_numpy_control_law_matches_jax_turn_error(pipeline):
     """deploy.TurnLaw (own forward kinematics) against control_laws.turn_error on MJX states."""
     experiment = pipeline["experiment"]

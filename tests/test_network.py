@@ -249,3 +249,62 @@ def test_control_law_spd_solve_matches_a_float64_solve():
     relative = np.abs(got - exact).max(axis=1) / np.abs(exact).max(axis=1)
     assert relative.max() < 2e-3, relative.max()          # singular + damped: cond ~ 1e4
     assert np.median(relative) < 1e-5, np.median(relative)
+
+
+def _noisy_channel(seed=0, n=400, level=0.3, noise_sd=0.02):
+    """A converged channel's error: a constant plus white noise (what sensor noise makes of it)."""
+    return level + noise_sd * np.random.default_rng(seed).standard_normal(n).astype(np.float32)
+
+
+@pytest.mark.parametrize("smoothing, margin, most", [(0.0, 0.0, None), (0.9, 3.0, 2)])
+def test_essential_noise_options_stop_the_growth_test_chasing_noise(smoothing, margin, most):
+    """With both options off, white noise on a settled error trips the 2% growth bound again and
+    again; a smoothed test with a 3-sd noise margin redraws at most at the start, while its
+    noise estimate settles."""
+    params, state, choices = _three_node(threshold=1e6, essential_test="channel", essential_interval=1000,
+                                         essential_floor=0.003, essential_growth=0.02,
+                                         essential_smoothing=smoothing, essential_noise_margin=margin,
+                                         essential_noise_window=50)
+    step = jax.jit(lambda s, e: network.step(params, s, e, choices))
+    redraws = []
+    for e in _noisy_channel():
+        before = state.resets_total
+        state, _ = step(state, jnp.array([e]))
+        redraws.append(int(state.resets_total - before) > 0)
+    if most is None:
+        assert sum(redraws) > 50          # the noise redraws a working network, over and over
+    else:
+        assert sum(redraws[100:]) <= most  # once the estimate has settled, the noise passes
+        # The estimate is the channel's noise: sd 0.02 (second differences of white noise).
+        assert float(jnp.sqrt(state.noise_variance[0])) == pytest.approx(0.02, rel=0.35)
+
+
+def test_essential_noise_margin_still_redraws_a_real_growth():
+    """The margin is k noise sds, not a blindfold: an error that grows well past it is redrawn."""
+    params, state, choices = _three_node(threshold=1e6, essential_test="channel", essential_interval=1000,
+                                         essential_floor=0.003, essential_growth=0.02,
+                                         essential_smoothing=0.5, essential_noise_margin=3.0)
+    step = jax.jit(lambda s, e: network.step(params, s, e, choices))
+    for e in _noisy_channel(n=200):
+        state, _ = step(state, jnp.array([e]))
+    before = int(state.resets_total)
+    for e in np.linspace(0.3, 0.6, 30, dtype=np.float32):   # drifts away by 15 noise sds
+        state, _ = step(state, jnp.array([e]))
+    assert int(state.resets_total) > before
+
+
+def test_essential_noise_options_off_change_nothing():
+    """Off (the defaults), the step gives the same floats as a network without the state at all
+    would: the tests read the raw error, with no margin."""
+    params, state, choices = _three_node(threshold=1e6, essential_test="channel", essential_interval=3,
+                                         essential_floor=0.003, essential_growth=0.02)
+    noise = network.essential_noise(params, state.replace(iteration=jnp.asarray(5, jnp.int32)), jnp.array([0.7]))
+    assert float(noise.tested[0]) == np.float32(0.7) and float(noise.margin[0]) == 0.0
+
+
+@pytest.mark.parametrize("changes, field", [({"essential_smoothing": 1.0}, "network.essential_smoothing"),
+                                            ({"essential_noise_margin": -1.0}, "network.essential_noise_margin"),
+                                            ({"essential_noise_window": 0}, "network.essential_noise_window")])
+def test_bad_essential_noise_options_name_the_field(changes, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        NetworkConfig(**changes)

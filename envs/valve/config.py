@@ -18,6 +18,10 @@ TASKS: Tuple[str, ...] = ("turn", "full")
 CASES: Tuple[str, ...] = ("default", "A", "B", "C")
 DIRECTIONS: Tuple[str, ...] = ("clockwise", "counterclockwise")
 CONES: Tuple[str, ...] = ("elliptic", "pyramidal")
+# The round handle's collision geom. MJX 4.1's capsule-cylinder contact is wrong for a
+# squeezed cylinder (docs/backends/README.md); capsule-capsule is one contact on the
+# segments' closest points, as native MuJoCo gives for either.
+CIRCLE_GEOMS: Tuple[str, ...] = ("cylinder", "capsule")
 REWARDS: Tuple[str, ...] = ("dense", "shaped", "sparse")
 FILTERS: Tuple[str, ...] = ("none", "kalman", "kalman+lowpass")  # paper Table 6 cases A, B, C
 # Physics implementation behind the env (envs/valve/physics.py): MJX's JAX pipeline, the
@@ -62,6 +66,10 @@ class SceneConfig:
     finger_open_m: float = 0.04          # travel of each finger from closed (0) to fully open
     gripper_kp: float = 1000.0           # N/m; squeeze force = kp * handle half-width, clipped by grip_force_n
     grip_force_n: float = 20.0
+    # The circle handle's geom: "cylinder" (flat top, radius = handle_half_width_m) or "capsule"
+    # (the same radius and cylindrical half-height, plus rounded caps of that radius above and
+    # below). Its side, where the pads squeeze it, is the same either way.
+    circle_geom: str = "cylinder"
     ctrl_dt_s: float = 0.01
     # The solver and time step come from a named preset (PHYSICS_PRESETS); None takes the
     # preset's value, and a built config holds the resolved numbers, so config.json records
@@ -91,6 +99,7 @@ class SceneConfig:
         check_range("scene.finger_open_m", self.finger_open_m, self.handle_half_width_m + 0.005, 0.08)
         check_range("scene.gripper_kp", self.gripper_kp, 0.0, low_inclusive=False)
         check_range("scene.grip_force_n", self.grip_force_n, 0.0, low_inclusive=False)
+        check_choice("scene.circle_geom", self.circle_geom, CIRCLE_GEOMS)
         self._resolve_preset()
         check_range("scene.sim_dt_s", self.sim_dt_s, 1e-4, 0.02)
         check_range("scene.ctrl_dt_s", self.ctrl_dt_s, self.sim_dt_s, 0.2)

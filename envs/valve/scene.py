@@ -183,7 +183,7 @@ def build_mjcf(config: ValveConfig, native: bool = False) -> str:
         <geom class="visual" type="cylinder" size="0.008 {STEM_LENGTH_M / 2}" pos="0 0 {STEM_LENGTH_M / 2}"/>
         <geom name="{HANDLE_GEOMS['square']}" class="handle" type="box" size="{hw} {hw} {hh}" pos="0 0 {handle_z}"/>
         <geom name="{HANDLE_GEOMS['triangle']}" class="handle" type="mesh" mesh="triangle_prism" pos="0 0 {handle_z}"/>
-        <geom name="{HANDLE_GEOMS['circle']}" class="handle" type="cylinder" size="{hw} {hh}" pos="0 0 {handle_z}"/>
+        <geom name="{HANDLE_GEOMS['circle']}" class="handle" type="{s.circle_geom}" size="{hw} {hh}" pos="0 0 {handle_z}"/>
         <site name="{HANDLE_SITE}" pos="0 0 {handle_z}" size="0.004"/>
       </body>
     </body>
