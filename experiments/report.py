@@ -252,24 +252,32 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
     if measured["stopped_early"]:
         md += ["**The time budget ended the bisection early: brackets marked open are unresolved.**", ""]
 
+    def tolerance_text(name, bracket):
+        """(largest passing value or None, its text) of one method's bracket on one test."""
+        _, unit, _, _ = TESTS[name]
+        grid = getattr(cfg, TEST_GRID[name])
+        value, text = bisection.result(grid, bracket)
+        if not bracket.done:
+            return value, f"open: between {_fmt(value, unit)} and {_fmt(grid[bracket.failing] if bracket.failing < len(grid) else None, unit)}"
+        return value, ("< " + _fmt(grid[0], unit)) if value is None else (
+            (">= " if bracket.passing == len(grid) - 1 else "") + _fmt(value, unit))
+
+    others = [m for m in measured.get("brackets_by_method", {}) if m != "NetAIF"]
+
     def tolerance_rows(names, paper):
         rows = []
         for name in names:
             field, unit, _, filter_case = TESTS[name]
             grid = getattr(cfg, TEST_GRID[name])
             b = brackets[name]
-            value, text = bisection.result(grid, b)
-            if not b.done:
-                text = f"open: between {_fmt(value, unit)} and {_fmt(grid[b.failing] if b.failing < len(grid) else None, unit)}"
-            else:
-                text = ("< " + _fmt(grid[0], unit)) if value is None else (
-                    (">= " if b.passing == len(grid) - 1 else "") + _fmt(value, unit))
+            value, text = tolerance_text(name, b)
+            other_texts = [tolerance_text(name, measured["brackets_by_method"][m][name])[1] for m in others]
             mine = robust[robust["test"] == name]
             points = []
             for index in sorted(mine["grid_index"].unique()):
                 e = mine[mine["grid_index"] == index]["final_error_deg"].to_numpy()
                 points.append(f"{_fmt(grid[index], unit)}: {metrics.accuracy_pct(e, TARGET_DEG):.1f}% (n={len(e)})")
-            rows.append((name, _fmt(paper[name], unit), text, "; ".join(points)))
+            rows.append((name, _fmt(paper[name], unit), " | ".join([text] + other_texts), "; ".join(points)))
             if b.done and (value is None or value < paper[name]) and paper[name] <= grid[-1]:
                 notes.append(f"{name.replace('_', ' ')}: the paper tolerates {_fmt(paper[name], unit)}; we keep "
                              f"{cfg.accuracy_threshold_pct:g}% accuracy only up to {text}.")
@@ -277,12 +285,18 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
                 notes.append(f"{name.replace('_', ' ')}: we tolerate {text}, more than the paper's {_fmt(paper[name], unit)}.")
         return rows
 
-    md += ["### Table 5: valve motion", "", "| test | paper | measured | evaluated points (accuracy) |",
-           "| --- | ---: | ---: | --- |"]
+    columns = "".join(f" {m} |" for m in others)
+    rules = "".join(" ---: |" for _ in others)
+    if others:
+        md += [f"The same bisection for {', '.join(others)} (the shared harness, on the same grids, shapes and seed "
+               "counts): the columns after NetAIF's.", ""]
+    md += ["### Table 5: valve motion", "", f"| test | paper | NetAIF |{columns} NetAIF's evaluated points (accuracy) |",
+           f"| --- | ---: | ---: |{rules} --- |"]
     for name, paper_text, text, points in tolerance_rows(list(PAPER_T5), PAPER_T5):
         md.append(f"| {TEST_LABEL[name]} | {paper_text} | {text} | {points} |")
     md += ["", "### Table 6: sensor noise (A: no filter, B: Kalman, C: Kalman + low-pass)", "",
-           "| test | filter case | paper | measured | evaluated points (accuracy) |", "| --- | --- | ---: | ---: | --- |"]
+           f"| test | filter case | paper | NetAIF |{columns} NetAIF's evaluated points (accuracy) |",
+           f"| --- | --- | ---: | ---: |{rules} --- |"]
     for name, paper_text, text, points in tolerance_rows(list(PAPER_T6), PAPER_T6):
         md.append(f"| Valve {name.split('_')[0]} | {name[-1]} | {paper_text} | {text} | {points} |")
     md += ["", "The Kalman filter's assumed noise and the low-pass cutoff are in `config.json` "

@@ -215,7 +215,7 @@ def grid_env(env_config, grid: Dict[str, np.ndarray]):
 
 
 def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunConfig,
-                      rows: Sequence[Tuple[Cell, int]], log) -> Tuple[dict, dict]:
+                      rows: Sequence[Tuple[Cell, int]], log, batch_no: int = 0) -> Tuple[dict, dict]:
     """(per-env results, info) of PD (run_dir None) or a trained RL run folder on `rows` (any
     cells: Fig. 6's cases and deviations, and Tables 5-6's disturbance rows)."""
     import jax
@@ -239,6 +239,8 @@ def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunCon
         info = {"method": summary.get("method", os.path.basename(run_dir.rstrip("/"))), "summary": summary,
                 "run_dir": run_dir}
     key = jax.random.PRNGKey(cfg.seed + 17)
+    if batch_no:   # a later bisection round draws envs of its own
+        key = jax.random.fold_in(key, batch_no)
     result = evaluate.evaluate(env_config, policy, init_state, len(rows), cfg.iterations, key,
                                cfg.tolerance_deg, env=env, experiment=grid, grasp_lost_m=base.grasp_lost_m)
     log(f"{info['method']}: {len(rows)} envs x {cfg.iterations} iterations in {result['wall_s']:.0f} s "
@@ -332,11 +334,19 @@ def baseline_stage(index: int, run_dir: Optional[str]) -> Tuple[str, str]:
 
 
 # ----- the whole reproduction ----------------------------------------------------------------------
-def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, round_no: int):
+def _method_name(run_dir: str) -> str:
+    """The report's name of a trained baseline run: its method, upper case (PPO, SAC-HER)."""
+    with open(os.path.join(run_dir, "summary.json")) as f:
+        return str(json.load(f).get("method", os.path.basename(os.path.normpath(run_dir)))).upper()
+
+
+def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, round_no: int,
+                  backend: str = ""):
     import pandas as pd
     frame = pd.DataFrame([dataclasses.asdict(c) for c, _ in rows])
     frame["shape"] = [SHAPES[s] for _, s in rows]
     frame["method"] = method
+    frame["backend"] = backend
     frame["round"] = round_no
     for name in ("final_error_deg", "converged", "iterations_to_convergence", "failed"):
         frame[name] = np.asarray(result[name])[: len(rows)]
@@ -362,75 +372,96 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     robust_shapes = lambda cell: cfg.robustness_shapes  # noqa: E731
     fig6 = layout(fig6_cells(cfg), all_shapes, cfg.seeds)
     tests = list(TESTS)
-    brackets = {t: bisection.start(getattr(cfg, TEST_GRID[t])) for t in tests}
-
-    def round_rows():
-        proposals = {t: bisection.propose(brackets[t], cfg.points_per_round) for t in tests}
-        cells = [test_cell(cfg, t, i) for t in tests for i in proposals[t]]
-        return proposals, layout(cells, robust_shapes, cfg.seeds)
-
-    proposals, first = round_rows()
-    batch_envs = len(fig6) + len(first)   # the largest batch: round 1 also carries Fig. 6
-    frames, traces = [], {}
     store = StageStore(out_dir, resume_hash(cfg, base), log)
-    totals = store.load("netaif_totals")
     earlier = store.load("walls")
     earlier_wall_s = sum(p["wall_s"] for p in earlier[1]["processes"]) if earlier else 0.0
-    netaif = NetaifGrid(cfg, base, batch_envs, log, counters=totals[1] if totals else None)
-    round_no, stopped_early = 0, False
-    rows = fig6 + first
-    while True:
-        round_no += 1
-        stage = f"netaif_round_{round_no}"
-        stored = store.load(stage)
-        if stored is None:
-            log(f"NetAIF round {round_no}: {len(rows)} envs ({sum(len(p) for p in proposals.values())} bisection points)")
-            result = netaif.evaluate(rows, round_no, f"NetAIF round {round_no}")
-            frame = results_frame("NetAIF", rows, result, round_no)
-            arrays = ({k: result[k][:, : len(fig6)] for k in ("error_trace_deg", "resets_per_chunk")}
-                      if round_no == 1 else {})
-            store.save(stage, {"envs": len(rows)}, frame, arrays)
-            store.save("netaif_totals", {**netaif.counters(), "device": jax.devices()[0].device_kind})
-        else:
-            log(f"NetAIF round {round_no}: loaded (finished earlier)")
-            frame, _, arrays = stored
-        frames.append(frame)
-        if round_no == 1:
-            traces = dict(arrays)
-            traces["cells"] = [(c.test, c.deviation, s) for c, s in fig6]
-        tested = frame[frame["experiment"] != "fig6"]
-        for t in tests:
-            mine = tested[tested["test"] == t]
-            indices = proposals[t]
-            passed = [metrics.accuracy_pct(mine[mine["grid_index"] == i]["final_error_deg"].to_numpy(),
-                                           base.env.target_deg) >= cfg.accuracy_threshold_pct for i in indices]
-            brackets[t] = bisection.update(brackets[t], indices, passed)
-        if all(b.done for b in brackets.values()):
-            break
-        # The budget covers the whole reproduction, earlier (interrupted) processes included.
-        if cfg.time_budget_s and earlier_wall_s + time.perf_counter() - wall_start > cfg.time_budget_s:
-            stopped_early = True
-            log("time budget reached: bisection stops with open brackets")
-            break
+    frames, traces = [], {}
+    stopped_early = False
+
+    def bisect(name: str, stage_prefix: str, evaluate_rows):
+        """Tables 5-6 for one method: bisection rounds over every test's grid, round 1 also
+        carrying Fig. 6's rows. evaluate_rows(rows, round_no) -> (per-env result, stored meta);
+        each round is stored as it finishes (stage_prefix_round_K) and loaded on a rerun.
+        Returns (brackets per test, rounds, round-1 arrays, meta of the first round)."""
+        nonlocal stopped_early
+        brackets = {t: bisection.start(getattr(cfg, TEST_GRID[t])) for t in tests}
+
+        def round_rows():
+            proposals = {t: bisection.propose(brackets[t], cfg.points_per_round) for t in tests}
+            cells = [test_cell(cfg, t, i) for t in tests for i in proposals[t]]
+            return proposals, layout(cells, robust_shapes, cfg.seeds)
+
         proposals, rows = round_rows()
+        rows = fig6 + rows
+        round_no, first_arrays, first_meta = 0, {}, None
+        while True:
+            round_no += 1
+            stage = f"{stage_prefix}_round_{round_no}"
+            stored = store.load(stage)
+            if stored is None:
+                log(f"{name} round {round_no}: {len(rows)} envs ({sum(len(p) for p in proposals.values())} "
+                    "bisection points)")
+                result, meta = evaluate_rows(rows, round_no)
+                frame = results_frame(name, rows, result, round_no, base.env.backend)
+                arrays = ({k: result[k][:, : len(fig6)] for k in ("error_trace_deg", "resets_per_chunk") if k in result}
+                          if round_no == 1 else {})
+                store.save(stage, {"envs": len(rows), **meta}, frame, arrays)
+            else:
+                log(f"{name} round {round_no}: loaded (finished earlier)")
+                frame, meta, arrays = stored
+            frames.append(frame)
+            if round_no == 1:
+                first_arrays, first_meta = dict(arrays), meta
+            tested = frame[frame["experiment"] != "fig6"]
+            for t in tests:
+                mine = tested[tested["test"] == t]
+                indices = proposals[t]
+                passed = [metrics.accuracy_pct(mine[mine["grid_index"] == i]["final_error_deg"].to_numpy(),
+                                               base.env.target_deg) >= cfg.accuracy_threshold_pct for i in indices]
+                brackets[t] = bisection.update(brackets[t], indices, passed)
+            if all(b.done for b in brackets.values()):
+                break
+            # The budget covers the whole reproduction, earlier (interrupted) processes included.
+            if cfg.time_budget_s and earlier_wall_s + time.perf_counter() - wall_start > cfg.time_budget_s:
+                stopped_early = True
+                log(f"time budget reached: {name}'s bisection stops with open brackets")
+                break
+            proposals, rows = round_rows()
+        return brackets, round_no, first_arrays, first_meta
+
+    # NetAIF: every round of every test (and Fig. 6) in one compiled program pair. Its largest
+    # batch is round 1's, which also carries Fig. 6.
+    batch_envs = len(fig6) + len(layout([test_cell(cfg, t, i) for t in tests for i in
+                                         bisection.propose(bisection.start(getattr(cfg, TEST_GRID[t])),
+                                                           cfg.points_per_round)], robust_shapes, cfg.seeds))
+    totals = store.load("netaif_totals")
+    netaif = NetaifGrid(cfg, base, batch_envs, log, counters=totals[1] if totals else None)
+
+    def netaif_rows(rows, round_no):
+        result = netaif.evaluate(rows, round_no, f"NetAIF round {round_no}")
+        store.save("netaif_totals", {**netaif.counters(), "device": jax.devices()[0].device_kind})
+        return result, {}
+
+    brackets, round_no, traces, _ = bisect("NetAIF", "netaif", netaif_rows)
+    traces["cells"] = [(c.test, c.deviation, s) for c, s in fig6]
+    brackets_by_method = {"NetAIF": brackets}
+    rounds_by_method = {"NetAIF": round_no}
     methods = {"NetAIF": {"method": "NetAIF", "summary": {}, "wall_s": netaif.run_s, "compile_s": netaif.compile_s}}
-    # Baselines on the Fig. 6 grid, through the shared harness.
+    # Baselines (PD, then each RL run) through the shared harness on the same rows: Fig. 6 and
+    # their own Tables 5-6 bisection.
     for index, run_dir in enumerate([None] + list(baseline_dirs)):
         stage, fingerprint = baseline_stage(index, run_dir)
-        stored = store.load(stage)
-        if stored is not None and stored[1].get("fingerprint") != fingerprint:
-            stored = None   # another run in the same folder: evaluate it again
-        if stored is None:
-            result, info = evaluate_baseline(run_dir, cfg, base, fig6, log)
-            name = "PD" if run_dir is None else info["method"].upper()
-            frame = results_frame(name, fig6, result, 1)
-            store.save(stage, {"name": name, "info": info, "fingerprint": fingerprint}, frame)
-        else:
-            frame, meta, _ = stored
-            log(f"{meta['name']}: loaded (finished earlier)")
-            name, info = meta["name"], meta["info"]
-        frames.append(frame)
-        methods[name] = info
+        prefix = f"{stage}_{fingerprint}"   # a retrained run in the same folder is evaluated again
+
+        def baseline_rows(rows, round_no, run_dir=run_dir):
+            result, info = evaluate_baseline(run_dir, cfg, base, rows, log, batch_no=round_no - 1)
+            return result, {"name": "PD" if run_dir is None else info["method"].upper(), "info": info}
+
+        name = "PD" if run_dir is None else _method_name(run_dir)
+        method_brackets, method_rounds, _, meta = bisect(name, prefix, baseline_rows)
+        brackets_by_method[name] = method_brackets
+        rounds_by_method[name] = method_rounds
+        methods[name] = meta["info"]
     table = pd.concat(frames, ignore_index=True)
     table.to_parquet(os.path.join(out_dir, "results.parquet"), index=False)
     from netaif_jax import topology
@@ -446,6 +477,7 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     store.save("walls", {"processes": processes})
     return {
         "table": table, "traces": traces, "brackets": brackets, "stopped_early": stopped_early,
+        "brackets_by_method": brackets_by_method, "rounds_by_method": rounds_by_method,
         "rounds": round_no, "methods": methods, "counts": counts, "deploy": deploy,
         "flops_network_per_iteration": netaif.flops_network_per_iteration,
         "compiles": netaif.compiles + len(methods) - 1, "batch_envs": batch_envs,

@@ -81,6 +81,13 @@ def test_report_pngs_open_and_raw_results_are_complete(tiny_report):
     netaif = table[table["method"] == "NetAIF"]
     assert (netaif["experiment"] == "fig6").sum() == n_fig6
     assert set(netaif["test"][netaif["experiment"] != "fig6"]) == set(reproduce.TESTS)
+    # PD is bisected on the same Tables 5-6 grids through the shared harness, which reports
+    # failure classes for it too; every row names the physics it ran on.
+    pd_rows = table[table["method"] == "PD"]
+    assert set(pd_rows["test"][pd_rows["experiment"] != "fig6"]) == set(reproduce.TESTS)
+    assert pd_rows["failure_class"].notna().all()
+    assert set(table["backend"]) == {"mujoco"}
+    assert re.search(r"\| test \| paper \| NetAIF \| PD \| NetAIF's evaluated points", text)
     assert np.isfinite(table["final_error_deg"]).all()
     # Videos: one GIF per shape that opens with frames, or a skip that says why (no GL here).
     if "Rollout videos were skipped:" in text:
