@@ -182,8 +182,18 @@ class ControlLawConfig(_Config):
     # like a 45 deg one instead of with twice the joint errors, which is what the redraw tests
     # and the grasp see. A reference governor; the goal itself is unchanged.
     max_angle_error_rad: float = 0.0
+    # Once the grasp holds (turn: from the start; full task: in its turn phase), trust the arm's
+    # own kinematics over a noisy valve sensor: the handle the law aims the grip at is blended
+    # toward the grip site (position, 1: no position correction from the sensor at all), and
+    # the valve axis it aligns to and twists about toward the tool's own axis (1: the tool axis).
+    # 0 (the default): the observed pose alone, as before. A moving valve needs the sensor (a
+    # grip that trusts itself does not follow it); sensor noise is what the trust is for.
+    grasp_position_trust: float = 0.0
+    grasp_axis_trust: float = 0.0
 
     def __post_init__(self):
+        for name in ("grasp_position_trust", "grasp_axis_trust"):
+            check_range(f"control_law.{name}", getattr(self, name), 0.0, 1.0)
         for name in ("angle_gain", "position_gain", "gripper_gain"):
             check_range(f"control_law.{name}", getattr(self, name), 0.0, low_inclusive=False)
         check_range("control_law.damping", self.damping, 0.0)

@@ -43,6 +43,8 @@ class LawGains:
     align_tolerance_deg: jax.Array
     regrasp_distance_m: jax.Array
     max_angle_error_rad: jax.Array
+    grasp_position_trust: jax.Array
+    grasp_axis_trust: jax.Array
 
     @classmethod
     def of(cls, config: ControlLawConfig, batch: int | None = None) -> "LawGains":
@@ -85,10 +87,25 @@ def spd_solve(matrix: jax.Array, rhs: jax.Array) -> jax.Array:
     return jnp.stack(solution)
 
 
-def _alignment(info) -> jax.Array:
-    """Rotation vector [3] taking the tool axis onto the observed valve axis (pointing in)."""
+def _alignment(info, valve_axis=None) -> jax.Array:
+    """Rotation vector [3] taking the tool axis onto the valve axis (pointing in): the observed
+    one, or `valve_axis` [3] where given (held_pose's)."""
     tool_axis = info["grip_mat"][:, 2]
-    return jnp.cross(tool_axis, -info["observed_valve_axis"])
+    return jnp.cross(tool_axis, -(info["observed_valve_axis"] if valve_axis is None else valve_axis))
+
+
+def held_pose(info, law: ControlLawConfig, holding) -> Tuple[jax.Array, jax.Array]:
+    """(handle position m [3], unit valve axis [3]) the law aims at: the observed pose, blended
+    toward the arm's own grip site and tool axis by grasp_position_trust / grasp_axis_trust
+    where `holding` (a bool []). With a trust of 0 these are exactly the observed values."""
+    observed_pos, observed_axis = info["observed_handle_pos_m"], info["observed_valve_axis"]
+    w_pos = jnp.where(holding, law.grasp_position_trust, 0.0)
+    w_axis = jnp.where(holding, law.grasp_axis_trust, 0.0)
+    blended_pos = (1.0 - w_pos) * observed_pos + w_pos * info["grip_pos_m"]
+    tool_in = -info["grip_mat"][:, 2]          # the tool axis, pointing as the valve axis does when aligned
+    blended_axis = (1.0 - w_axis) * observed_axis + w_axis * tool_in
+    blended_axis = blended_axis / jnp.maximum(jnp.linalg.norm(blended_axis), 1e-9)
+    return jnp.where(w_pos > 0, blended_pos, observed_pos), jnp.where(w_axis > 0, blended_axis, observed_axis)
 
 
 def _gripper_error(env, env_state, target_opening_m: float, law: ControlLawConfig) -> jax.Array:
@@ -111,9 +128,10 @@ def init_law_state() -> jax.Array:
 def turn_error(env, model, env_state, law: ControlLawConfig) -> jax.Array:
     """Turn task: [dq_1..dq_6, gripper] that holds the grasp aligned and turns by the angle error."""
     info = env_state.info
-    twist = law.angle_gain * governed_angle_error(info, law) * info["observed_valve_axis"]
-    position_error = info["observed_handle_pos_m"] - info["grip_pos_m"]
-    dq = _ik_step(env, model, env_state, position_error, _alignment(info) + twist, law)
+    handle_pos, valve_axis = held_pose(info, law, jnp.asarray(True))   # the turn task holds from the start
+    twist = law.angle_gain * governed_angle_error(info, law) * valve_axis
+    position_error = handle_pos - info["grip_pos_m"]
+    dq = _ik_step(env, model, env_state, position_error, _alignment(info, valve_axis) + twist, law)
     return jnp.concatenate([dq, _gripper_error(env, env_state, 0.0, law)[None]])
 
 
@@ -139,9 +157,12 @@ def full_error(env, model, env_state, phase: jax.Array, law: ControlLawConfig) -
     phase = jnp.where((phase == 2) & closed, 3, phase)
 
     turning = phase == 3
+    held_pos, held_axis = held_pose(info, law, turning)   # the observed pose unless turning with trust
+    to_handle = jnp.where(turning, held_pos - info["grip_pos_m"], to_handle)
+    axis = jnp.where(turning, held_axis, axis)
     position_error = jnp.where(phase == 0, to_above, to_handle)
     angle_error = governed_angle_error(info, law)
-    rotation = _alignment(info) + jnp.where(turning, law.angle_gain * angle_error, 0.0) * axis
+    rotation = _alignment(info, axis) + jnp.where(turning, law.angle_gain * angle_error, 0.0) * axis
     dq = _ik_step(env, model, env_state, position_error, rotation, law)
     grip_target = jnp.where(phase >= 2, 0.0, s.finger_open_m)
     gripper = _gripper_error(env, env_state, grip_target, law)

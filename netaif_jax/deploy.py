@@ -422,6 +422,8 @@ class TurnLaw:
         self.angle_gain, self.position_gain = float(law["angle_gain"]), float(law["position_gain"])
         self.damping, self.gripper_gain = float(law["damping"]), float(law["gripper_gain"])
         self.max_angle_error_rad = float(law.get("max_angle_error_rad", 0.0))  # artifacts before it: off
+        self.grasp_position_trust = float(law.get("grasp_position_trust", 0.0))   # control_laws.held_pose
+        self.grasp_axis_trust = float(law.get("grasp_axis_trust", 0.0))
         self.kinematics = Kinematics(manifest["kinematics"])
         self.slices, start = {}, 0
         for name, size in manifest["observation"]["fields"]:
@@ -436,11 +438,19 @@ class TurnLaw:
             raise ValueError(f"observation must have shape ({self.observation_size},), got {obs.shape}")
         s = self.slices
         axis = obs[s["observed_valve_axis"]]
+        handle = obs[s["observed_handle_pos_m"]]
+        if self.grasp_position_trust > 0:   # control_laws.held_pose: the turn task holds from the start
+            w = self.grasp_position_trust
+            handle = (1.0 - w) * handle + w * obs[s["grip_pos_m"]]
+        if self.grasp_axis_trust > 0:
+            w = self.grasp_axis_trust
+            axis = (1.0 - w) * axis - w * obs[s["grip_axis"]]
+            axis = axis / max(float(np.linalg.norm(axis)), 1e-9)
         angle_error = obs[s["target_angle_rad"]][0] - obs[s["observed_valve_angle_rad"]][0]
         if self.max_angle_error_rad > 0:   # control_laws.governed_angle_error
             angle_error = float(np.clip(angle_error, -self.max_angle_error_rad, self.max_angle_error_rad))
         twist = self.angle_gain * angle_error * axis
-        position_error = obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]
+        position_error = handle - obs[s["grip_pos_m"]]
         tool = obs[s["grip_axis"]]
         alignment = tool[_ZXY] * axis[_YZX] - tool[_YZX] * axis[_ZXY]   # tool x (-axis)
         jacobian, _ = self.kinematics.site_jacobian(obs[s["arm_qpos_rad"]])

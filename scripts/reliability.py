@@ -93,6 +93,31 @@ def stage_rows(result, rows, default_target_deg, default_direction):
     return out
 
 
+def pooled_markdown(stages) -> str:
+    """One row per configuration and cell, pooled over shapes: envs, accuracy (the paper's formula
+    over the cell's envs, Tables 5-6's criterion), converged share and the largest failure class."""
+    lines = ["| config | stage | cell | envs | accuracy | converged | largest failure |",
+             "| --- | --- | --- | ---: | ---: | ---: | --- |"]
+    for stage in stages:
+        cells = {}
+        for r in stage["rows"]:
+            name = f"{r['test']} {r['test_value']:g}" if r.get("test") else (
+                r["case"] if r["case"] == "default" else f"{r['case']} {r['deviation']:g}")
+            if r["target_deg"] != stage["rows"][0]["target_deg"] or r["direction"] != stage["rows"][0]["direction"]:
+                name += f" @{r['target_deg']:g} {r['direction']}"
+            cells.setdefault(name, []).append(r)
+        for name, rows in cells.items():
+            n = sum(r["envs"] for r in rows)
+            accuracy = sum(r["accuracy_pct"] * r["envs"] for r in rows) / n
+            converged = sum(r["converged_fraction"] * r["envs"] for r in rows) / n
+            failures = {k: sum(r["failure_classes"][k] * r["envs"] for r in rows) / n
+                        for k in rows[0]["failure_classes"] if k != "converged"}
+            worst = max(failures, key=failures.get)
+            lines.append(f"| {stage['label']} | {stage['stage']} | {name} | {n} | {accuracy:.1f}% | {100 * converged:.1f}% "
+                         f"| {worst} {100 * failures[worst]:.0f}% |")
+    return "\n".join(lines) + "\n"
+
+
 def markdown(stages) -> str:
     lines = ["| config | backend | target | case | shape | envs | converged [95% CI] | mean err | p95 err | accuracy | iters (median) "
              "| grasp lost | spun | stalled | still conv. | nan |",
@@ -199,6 +224,7 @@ def main() -> int:
             json.dump(stage, f, indent=1)
         os.replace(path + ".tmp", path)
         print(markdown([stage]), flush=True)
+        print(pooled_markdown([stage]), flush=True)
         print(f"{label} {name}: {len(rows)} envs, {stage['wall_s']:.0f} s wall ({stage['compile_s']:.0f} s compile)",
               flush=True)
     finished = []
@@ -207,7 +233,7 @@ def main() -> int:
             with open(os.path.join(args.out, name)) as f:
                 finished.append(json.load(f))
     with open(os.path.join(args.out, "summary.md"), "w") as f:
-        f.write(markdown(finished))
+        f.write(markdown(finished) + "\nPooled over shapes:\n\n" + pooled_markdown(finished))
     return 0
 
 

@@ -192,6 +192,39 @@ def test_numpy_control_law_matches_jax_turn_error(pipeline):
     np.testing.assert_allclose(site, nv.data.site_xpos[nv.index["grip_site"]], atol=1e-9)
 
 
+def test_numpy_control_law_matches_jax_with_grasp_trust(pipeline):
+    """control_laws.held_pose (trust in the arm's own grip site and tool axis) in both runtimes:
+    the same error with the trusts set on both sides, and a different one than without them."""
+    experiment = pipeline["experiment"]
+    env = experiment.env
+    trusting = TRAIN.control_law.replace(grasp_position_trust=0.6, grasp_axis_trust=0.5)
+    controller = deploy.Controller.load(pipeline["artifact"])
+    controller.law.grasp_position_trust, controller.law.grasp_axis_trust = 0.6, 0.5
+    carry = pipeline["carry"]
+    models, in_axes = experiment.models(carry.model_keys, carry.shape_ids)
+    fresh = pipeline["init_fn"](jax.random.PRNGKey(7))[1].env_state
+    # A sensor that is off by a few millimetres and degrees, so that trust has something to change.
+    info = dict(fresh.info)
+    info["observed_handle_pos_m"] = info["observed_handle_pos_m"] + jnp.asarray([0.004, -0.003, 0.002])
+    tilted = info["observed_valve_axis"] + jnp.asarray([0.05, -0.03, 0.0])
+    info["observed_valve_axis"] = tilted / jnp.linalg.norm(tilted, axis=-1, keepdims=True)
+    state = fresh.replace(info=info)
+    obs = np.asarray(state.obs).copy()
+    from envs.valve.env import observation_slice
+    obs[:, observation_slice("observed_handle_pos_m")] = np.asarray(info["observed_handle_pos_m"])
+    obs[:, observation_slice("observed_valve_axis")] = np.asarray(info["observed_valve_axis"])
+    errors = {}
+    for name, law_config in (("trusting", trusting), ("plain", TRAIN.control_law)):
+        law = jax.jit(jax.vmap(lambda m, s: control_laws.turn_error(env, m, s, law_config), in_axes=(in_axes, 0)))
+        errors[name] = np.asarray(law(models, state))
+    for b in range(TRAIN.envs):
+        finger = float(np.asarray(state.pipeline_state.ctrl)[b, env.index["finger_actuators"]].mean())
+        numpy_error = controller.law.error(obs[b], finger)
+        scale = np.abs(errors["trusting"][b]).max()
+        np.testing.assert_allclose(numpy_error, errors["trusting"][b], atol=1e-5 * max(scale, 1e-3))
+    assert np.abs(errors["trusting"] - errors["plain"]).max() > 1e-3
+
+
 def _rewrite(path, manifest, tensors, out, fix_checksum=True):
     size = deploy.write_artifact(out, manifest, tensors)
     assert size > 0
