@@ -28,7 +28,6 @@ how it is driven. Choose it large for SAC.
 from __future__ import annotations
 
 import os
-import shutil
 import time
 from typing import Callable, Dict, List, Optional, Tuple
 
@@ -146,7 +145,7 @@ def train(method: Method, env, seed: int, overrides: Dict, directory: str, segme
         make_policy = models.inference_fn(method, models.networks(
             method, env.observation_size, env.action_size, bool(hyper.get("normalize_observations", True)),
             hyper.get("network")))
-    shutil.rmtree(os.path.join(directory, "brax_sac_restore"), ignore_errors=True)
+    method.agent.finish(directory)
     return make_policy, params, recorded_hyper, wall_s, curve, plan
 
 

@@ -378,20 +378,23 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     frames, traces = [], {}
     stopped_early = False
 
+    def round_rows(brackets):
+        """(proposals per test, rows) of the next bisection round of `brackets`."""
+        proposals = {t: bisection.propose(brackets[t], cfg.points_per_round) for t in tests}
+        cells = [test_cell(cfg, t, i) for t in tests for i in proposals[t]]
+        return proposals, layout(cells, robust_shapes, cfg.seeds)
+
+    def fresh_brackets():
+        return {t: bisection.start(getattr(cfg, TEST_GRID[t])) for t in tests}
+
     def bisect(name: str, stage_prefix: str, evaluate_rows):
         """Tables 5-6 for one method: bisection rounds over every test's grid, round 1 also
         carrying Fig. 6's rows. evaluate_rows(rows, round_no) -> (per-env result, stored meta);
         each round is stored as it finishes (stage_prefix_round_K) and loaded on a rerun.
         Returns (brackets per test, rounds, round-1 arrays, meta of the first round)."""
         nonlocal stopped_early
-        brackets = {t: bisection.start(getattr(cfg, TEST_GRID[t])) for t in tests}
-
-        def round_rows():
-            proposals = {t: bisection.propose(brackets[t], cfg.points_per_round) for t in tests}
-            cells = [test_cell(cfg, t, i) for t in tests for i in proposals[t]]
-            return proposals, layout(cells, robust_shapes, cfg.seeds)
-
-        proposals, rows = round_rows()
+        brackets = fresh_brackets()
+        proposals, rows = round_rows(brackets)
         rows = fig6 + rows
         round_no, first_arrays, first_meta = 0, {}, None
         while True:
@@ -426,14 +429,12 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
                 stopped_early = True
                 log(f"time budget reached: {name}'s bisection stops with open brackets")
                 break
-            proposals, rows = round_rows()
+            proposals, rows = round_rows(brackets)
         return brackets, round_no, first_arrays, first_meta
 
     # NetAIF: every round of every test (and Fig. 6) in one compiled program pair. Its largest
     # batch is round 1's, which also carries Fig. 6.
-    batch_envs = len(fig6) + len(layout([test_cell(cfg, t, i) for t in tests for i in
-                                         bisection.propose(bisection.start(getattr(cfg, TEST_GRID[t])),
-                                                           cfg.points_per_round)], robust_shapes, cfg.seeds))
+    batch_envs = len(fig6) + len(round_rows(fresh_brackets())[1])
     totals = store.load("netaif_totals")
     netaif = NetaifGrid(cfg, base, batch_envs, log, counters=totals[1] if totals else None)
 

@@ -8,6 +8,7 @@ Each module gives the same names, which is all the rest of baselines/ knows of a
 - init_params(nets, key), trained_params(init): every parameter set, and the tuple `train` returns;
 - training_plan(hyper): how many env steps brax trains for these arguments;
 - restore_arguments(params, directory, env, hyper, segment): the trainer arguments that continue a run;
+- finish(directory): cleans up after the last segment (SAC: the brax-format copy it restored from);
 - learner_update_flops(nets, params, hyper, observation_size, action_size): FLOPs per update, updates.
 
 baselines/methods.py pairs them with the method options (HER, OU noise) in the registry.

@@ -81,6 +81,10 @@ def restore_arguments(params, directory: str, env, hyper: Dict, segment: int) ->
     return {"restore_params": params}
 
 
+def finish(directory: str) -> None:
+    """After the last segment: nothing to clean (PPO restores from memory)."""
+
+
 def learner_update_flops(nets, params: Dict, hyper: Dict, observation_size: int, action_size: int
                          ) -> Tuple[float, int]:
     """FLOPs of one update (brax's PPO loss, its gradient and the Adam step on one minibatch)

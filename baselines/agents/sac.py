@@ -91,6 +91,11 @@ def restore_arguments(params, directory: str, env, hyper: Dict, segment: int) ->
     return {"restore_checkpoint_path": os.path.join(path, f"{segment:012d}")}
 
 
+def finish(directory: str) -> None:
+    """After the last segment: removes the brax-format copy restore_arguments wrote."""
+    shutil.rmtree(os.path.join(os.path.abspath(directory), "brax_sac_restore"), ignore_errors=True)
+
+
 def learner_update_flops(nets, params: Dict, hyper: Dict, observation_size: int, action_size: int
                          ) -> Tuple[float, int]:
     """FLOPs of one update (brax SAC's sgd_step: alpha, critic and actor losses, gradients and
