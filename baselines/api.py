@@ -60,7 +60,6 @@ def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "tu
     from netaif_jax import runtime
     runtime.configure()
     import jax
-    import jax.numpy as jnp
     import envs as env_registry  # not `envs`: that is the training env count here
     from baselines import evaluate
     from netaif_jax.config import ControlLawConfig
@@ -92,7 +91,7 @@ def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "tu
         from baselines import pd
         pd_config = pd.PDConfig()
         policy = pd.make_policy(env, pd_config, law)
-        init_state = lambda key: jnp.zeros((), jnp.int32)
+        init_state = pd.init_state
         hyper = {"kp": pd_config.kp, "kd": pd_config.kd, "control_law": law.to_dict()}
         model_bytes = 8  # two float32 gains
     else:

@@ -27,6 +27,12 @@ class PDConfig:
         check_range("pd.kd", self.kd, 0.0)
 
 
+def init_state(key=None) -> control_laws.LawState:
+    """PD's policy state for one env (`key` unused: PD is deterministic): the law's state."""
+    del key
+    return control_laws.init_law_state()
+
+
 def make_policy(env, pd: PDConfig, law: ControlLawConfig):
     """Returns `policy(model, env_state, law_state) -> (action [7], law_state)` for one env."""
     def policy(model, env_state, law_state):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import types
 import typing
 from typing import Any, Iterable, Mapping, TypeVar
 
@@ -66,6 +67,11 @@ def to_json(config: Any, indent: int = 2) -> str:
     return json.dumps(dataclasses.asdict(config), indent=indent, sort_keys=True)
 
 
+def _union_members(hint) -> tuple:
+    """(hint,) for a plain type; the members of an Optional/Union hint."""
+    return typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+
+
 def from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
     """Builds `cls` from a dict, recursing into nested dataclasses; unknown keys are errors."""
     if not isinstance(data, Mapping):
@@ -88,8 +94,8 @@ def from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
         sub_path = f"{path + '.' if path else ''}{name}"
         if dataclasses.is_dataclass(hint) and isinstance(value, Mapping):
             value = from_dict(hint, value, sub_path)
-        elif typing.get_origin(hint) is tuple and isinstance(value, list):
-            value = tuple(value)
+        elif isinstance(value, list) and any(typing.get_origin(h) is tuple for h in _union_members(hint)):
+            value = tuple(value)   # JSON has no tuples; Optional[Tuple[...]] fields too
         kwargs[name] = value
     return cls(**kwargs)
 

@@ -75,7 +75,7 @@ def grid_experiment_class():
     import jax
     import jax.numpy as jnp
     from envs.valve import randomization
-    from netaif_jax import metrics, network, rollout
+    from netaif_jax import control_laws, metrics, network, rollout
 
     class GridExperiment(rollout.Experiment):
         def grid_models(self, model_keys, shape_ids, case_ids, deviations):
@@ -100,7 +100,7 @@ def grid_experiment_class():
             net_state = jax.vmap(network.init_state, in_axes=(self.params_in_axes, 0, None))(
                 params, jax.random.split(net_key, n), self.choices)
             carry = rollout.Carry(env_state=env_state, net_state=net_state,
-                                  law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
+                                  law_state=control_laws.init_law_state(n), last_outside=jnp.zeros(n, jnp.int32),
                                   outcome=metrics.init_outcome(n, template.window_start), model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
                                   law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
             return params, carry
@@ -219,7 +219,6 @@ def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunCon
     """(per-env results, info) of PD (run_dir None) or a trained RL run folder on `rows` (any
     cells: Fig. 6's cases and deviations, and Tables 5-6's disturbance rows)."""
     import jax
-    import jax.numpy as jnp
     from baselines import evaluate
     # The batch env NetAIF's grid runs (the grids' largest disturbances, each env scaling them,
     # and the filter stages per env), so a baseline meets exactly the rows NetAIF meets.
@@ -230,7 +229,7 @@ def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunCon
         from baselines import pd
         pd_config = pd.PDConfig()
         policy = pd.make_policy(env, pd_config, base.control_law)
-        init_state = lambda key: jnp.zeros((), jnp.int32)  # noqa: E731
+        init_state = pd.init_state
         info = {"method": "pd", "summary": {"kp": pd_config.kp, "kd": pd_config.kd, "training_iterations": 0,
                                              "model_bytes": 8}}
     else:

@@ -190,10 +190,21 @@ class ControlLawConfig(_Config):
     # grip that trusts itself does not follow it); sensor noise is what the trust is for.
     grasp_position_trust: float = 0.0
     grasp_axis_trust: float = 0.0
+    # Once the grasp holds, estimate the sensor's *offset* from the arm instead of trusting
+    # the sensor or the arm alone (control_laws.held_estimate): the handle is taken at the grip
+    # site + a smoothed (observed handle - grip) offset, and the valve angle at the tool's
+    # twist about the valve axis + a smoothed (observed angle - twist) offset. The offset is
+    # constant while the grasp holds, so smoothing it removes sensor noise without lagging a
+    # moving valve, and a slow slip is still corrected. The numbers are the smoothing time
+    # constants in seconds; 0 (the default): off, the observed values as before.
+    held_position_time_s: float = 0.0
+    held_angle_time_s: float = 0.0
 
     def __post_init__(self):
         for name in ("grasp_position_trust", "grasp_axis_trust"):
             check_range(f"control_law.{name}", getattr(self, name), 0.0, 1.0)
+        for name in ("held_position_time_s", "held_angle_time_s"):
+            check_range(f"control_law.{name}", getattr(self, name), 0.0, 600.0)
         for name in ("angle_gain", "position_gain", "gripper_gain"):
             check_range(f"control_law.{name}", getattr(self, name), 0.0, low_inclusive=False)
         check_range("control_law.damping", self.damping, 0.0)

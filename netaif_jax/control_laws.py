@@ -45,6 +45,8 @@ class LawGains:
     max_angle_error_rad: jax.Array
     grasp_position_trust: jax.Array
     grasp_axis_trust: jax.Array
+    held_position_time_s: jax.Array
+    held_angle_time_s: jax.Array
 
     @classmethod
     def of(cls, config: ControlLawConfig, batch: int | None = None) -> "LawGains":
@@ -108,36 +110,110 @@ def held_pose(info, law: ControlLawConfig, holding) -> Tuple[jax.Array, jax.Arra
     return jnp.where(w_pos > 0, blended_pos, observed_pos), jnp.where(w_axis > 0, blended_axis, observed_axis)
 
 
+@struct.dataclass
+class LawState:
+    """What a control law carries between steps, for one env (shapes without a batch axis).
+
+    The held-grasp estimates are zero and unused unless held_position_time_s /
+    held_angle_time_s are on (control_laws.held_estimate).
+    """
+
+    phase: jax.Array              # int32 []: index into PHASES; `turn` stays in its last phase
+    held_steps: jax.Array         # int32 []: control steps since the grasp last began to hold
+    handle_offset_m: jax.Array    # [3]: estimate of observed handle position - grip site, while held
+    angle_offset_rad: jax.Array   # []: estimate of observed valve angle - tool twist, while held
+
+
+def init_law_state(batch: int | None = None) -> LawState:
+    """Law state at reset: the first sub-goal, no grasp history. [] leaves, or [batch, ...]."""
+    lead = () if batch is None else (batch,)
+    return LawState(phase=jnp.zeros(lead, jnp.int32), held_steps=jnp.zeros(lead, jnp.int32),
+                    handle_offset_m=jnp.zeros(lead + (3,), jnp.float32),
+                    angle_offset_rad=jnp.zeros(lead, jnp.float32))
+
+
+def _wrap(angle_rad: jax.Array) -> jax.Array:
+    """angle_rad into [-pi, pi)."""
+    return (angle_rad + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+def tool_twist_rad(grip_mat: jax.Array, valve_axis: jax.Array) -> jax.Array:
+    """The tool's rotation (rad, []) about `valve_axis` [3] (unit, pointing out of the valve):
+    the angle from the world x axis to the tool's x axis (grip_mat [3, 3]'s first column), both
+    projected onto the plane across the axis. It turns with the valve while the grasp holds."""
+    def across(v):
+        return v - jnp.dot(v, valve_axis) * valve_axis
+    reference, tool_x = across(jnp.array([1.0, 0.0, 0.0])), across(grip_mat[:, 0])
+    return jnp.arctan2(jnp.dot(valve_axis, jnp.cross(reference, tool_x)), jnp.dot(reference, tool_x))
+
+
+def held_estimate(info, law: ControlLawConfig, state: LawState, holding, valve_axis, ctrl_dt_s: float):
+    """The handle position and valve angle the law uses while the grasp holds.
+
+    Held, the handle moves with the grip, so the sensor's job is only to tell the *offset*
+    between them, which is constant until the grasp slips: averaging that offset removes the
+    sensor's noise without the lag of filtering the moving pose itself. With
+    held_position_time_s = tau > 0, the law aims the grip at grip site + an exponentially
+    smoothed offset (time constant tau, starting from 0: a fresh grasp is at the handle).
+    With held_angle_time_s = tau > 0, the observed valve angle is replaced by the tool's twist
+    about the valve axis + a smoothed offset (a running mean from the grasp's first step,
+    then exponential with time constant tau). Both off (0, the default): the observed values,
+    the same floats as before. Returns (handle_pos_m [3], valve_angle_rad [], new LawState).
+    """
+    observed_pos, observed_angle = info["observed_handle_pos_m"], info["observed_valve_angle_rad"]
+    steps = jnp.where(holding, state.held_steps + 1, 0)
+
+    def rate(time_s):   # the smoothing gain per step: 1 - exp(-dt / tau)
+        return -jnp.expm1(-ctrl_dt_s / jnp.maximum(time_s, 1e-9))
+
+    pos_on = holding & (law.held_position_time_s > 0)
+    offset = state.handle_offset_m + rate(law.held_position_time_s) * (observed_pos - info["grip_pos_m"]
+                                                                        - state.handle_offset_m)
+    offset = jnp.where(pos_on, offset, 0.0)
+    angle_on = holding & (law.held_angle_time_s > 0)
+    twist = tool_twist_rad(info["grip_mat"], valve_axis)
+    gain = jnp.maximum(1.0 / steps.astype(jnp.float32).clip(1.0), rate(law.held_angle_time_s))
+    angle_offset = state.angle_offset_rad + gain * _wrap(observed_angle - twist - state.angle_offset_rad)
+    angle_offset = jnp.where(angle_on, _wrap(angle_offset), 0.0)
+    handle_pos = jnp.where(pos_on, info["grip_pos_m"] + offset, observed_pos)
+    # The branch of twist + offset nearest the observed angle: the valve may turn past +-pi.
+    angle = jnp.where(angle_on, observed_angle + _wrap(twist + angle_offset - observed_angle), observed_angle)
+    return handle_pos, angle, state.replace(held_steps=steps, handle_offset_m=offset, angle_offset_rad=angle_offset)
+
+
 def _gripper_error(env, env_state, target_opening_m: float, law: ControlLawConfig) -> jax.Array:
     ctrl = env_state.pipeline_state.ctrl[env.index["finger_actuators"]].mean()
     return law.gripper_gain * (target_opening_m - ctrl)
 
 
-def governed_angle_error(info, law: ControlLawConfig) -> jax.Array:
-    """target - observed angle (rad), clipped to +-max_angle_error_rad where that is > 0."""
-    angle_error = info["target_angle_rad"] - info["observed_valve_angle_rad"]
+def governed_angle_error(info, law: ControlLawConfig, valve_angle_rad=None) -> jax.Array:
+    """target - observed angle (rad; or `valve_angle_rad` where given, held_estimate's),
+    clipped to +-max_angle_error_rad where that is > 0."""
+    angle = info["observed_valve_angle_rad"] if valve_angle_rad is None else valve_angle_rad
+    angle_error = info["target_angle_rad"] - angle
     limit = law.max_angle_error_rad
     return jnp.where(limit > 0, jnp.clip(angle_error, -limit, limit), angle_error)
 
 
-def init_law_state() -> jax.Array:
-    """Law state of one env: the sub-goal index (int32); `turn` stays in its last phase."""
-    return jnp.zeros((), jnp.int32)
-
-
-def turn_error(env, model, env_state, law: ControlLawConfig) -> jax.Array:
-    """Turn task: [dq_1..dq_6, gripper] that holds the grasp aligned and turns by the angle error."""
+def turn_error(env, model, env_state, state: LawState, law: ControlLawConfig) -> Tuple[jax.Array, LawState]:
+    """Turn task: [dq_1..dq_6, gripper] that holds the grasp aligned and turns by the angle
+    error, and the new LawState."""
     info = env_state.info
-    handle_pos, valve_axis = held_pose(info, law, jnp.asarray(True))   # the turn task holds from the start
-    twist = law.angle_gain * governed_angle_error(info, law) * valve_axis
+    holding = jnp.asarray(True)   # the turn task holds from the start
+    handle_pos, valve_axis = held_pose(info, law, holding)
+    handle_pos_est, angle, state = held_estimate(info, law, state, holding, valve_axis, env.config.scene.ctrl_dt_s)
+    handle_pos = jnp.where(law.held_position_time_s > 0, handle_pos_est, handle_pos)
+    twist = law.angle_gain * governed_angle_error(info, law, angle) * valve_axis
     position_error = handle_pos - info["grip_pos_m"]
     dq = _ik_step(env, model, env_state, position_error, _alignment(info, valve_axis) + twist, law)
-    return jnp.concatenate([dq, _gripper_error(env, env_state, 0.0, law)[None]])
+    error = jnp.concatenate([dq, _gripper_error(env, env_state, 0.0, law)[None]])
+    return error, state.replace(phase=jnp.full_like(state.phase, len(PHASES) - 1))
 
 
-def full_error(env, model, env_state, phase: jax.Array, law: ControlLawConfig) -> Tuple[jax.Array, jax.Array]:
-    """Full task: reach above the handle, descend, grasp, then turn. Returns (error [7], phase)."""
+def full_error(env, model, env_state, state: LawState, law: ControlLawConfig) -> Tuple[jax.Array, LawState]:
+    """Full task: reach above the handle, descend, grasp, then turn. Returns (error [7], LawState)."""
     info = env_state.info
+    phase = state.phase
     s = env.config.scene
     axis = info["observed_valve_axis"]
     above = info["observed_handle_pos_m"] + law.approach_height_m * axis
@@ -158,19 +234,21 @@ def full_error(env, model, env_state, phase: jax.Array, law: ControlLawConfig) -
 
     turning = phase == 3
     held_pos, held_axis = held_pose(info, law, turning)   # the observed pose unless turning with trust
+    held_pos_est, angle, state = held_estimate(info, law, state, turning, held_axis, s.ctrl_dt_s)
+    held_pos = jnp.where(law.held_position_time_s > 0, held_pos_est, held_pos)
     to_handle = jnp.where(turning, held_pos - info["grip_pos_m"], to_handle)
     axis = jnp.where(turning, held_axis, axis)
     position_error = jnp.where(phase == 0, to_above, to_handle)
-    angle_error = governed_angle_error(info, law)
+    angle_error = governed_angle_error(info, law, angle)
     rotation = _alignment(info, axis) + jnp.where(turning, law.angle_gain * angle_error, 0.0) * axis
     dq = _ik_step(env, model, env_state, position_error, rotation, law)
     grip_target = jnp.where(phase >= 2, 0.0, s.finger_open_m)
     gripper = _gripper_error(env, env_state, grip_target, law)
-    return jnp.concatenate([dq, gripper[None]]), phase
+    return jnp.concatenate([dq, gripper[None]]), state.replace(phase=phase)
 
 
-def error(env, model, env_state, law_state: jax.Array, law: ControlLawConfig):
-    """Prediction error [7] and new law state for the env's task."""
+def error(env, model, env_state, law_state: LawState, law: ControlLawConfig):
+    """Prediction error [7] and new LawState for the env's task."""
     if env.config.task == "turn":
-        return turn_error(env, model, env_state, law), jnp.full_like(law_state, len(PHASES) - 1)
+        return turn_error(env, model, env_state, law_state, law)
     return full_error(env, model, env_state, law_state, law)

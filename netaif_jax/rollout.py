@@ -34,7 +34,7 @@ class Carry:
 
     env_state: Any
     net_state: network.NetworkState
-    law_state: jax.Array          # [B] int32 sub-goal
+    law_state: control_laws.LawState   # [B] leaves: sub-goal and held-grasp estimates
     last_outside: jax.Array       # [B] int32, last iteration with |error| > tolerance
     outcome: metrics.Outcome      # [B] per field: failure bookkeeping (grasp lost, max error)
     model_keys: jax.Array         # [B, 2] keys the per-env models are rebuilt from
@@ -160,7 +160,7 @@ class Experiment:
         net_state = jax.vmap(network.init_state, in_axes=(self.params_in_axes, 0, None))(
             params, jax.random.split(net_key, n), self.choices)
         carry = Carry(env_state=env_state, net_state=net_state,
-                      law_state=jnp.zeros(n, jnp.int32), last_outside=jnp.zeros(n, jnp.int32),
+                      law_state=control_laws.init_law_state(n), last_outside=jnp.zeros(n, jnp.int32),
                       outcome=metrics.init_outcome(n, template.window_start), model_keys=model_keys, shape_ids=shape_ids,
                       law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
         return params, carry
@@ -196,7 +196,7 @@ class Experiment:
         info = env_state.info
         grip_distance_m = jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"], axis=-1)
         # The grasp counts once the law is in its last sub-goal (turn: from the start).
-        holds_grasp = law_state == len(control_laws.PHASES) - 1
+        holds_grasp = law_state.phase == len(control_laws.PHASES) - 1
         outcome = metrics.update_outcome(carry.outcome, error_deg, grip_distance_m, holds_grasp,
                                          net_state.iteration, self.run.grasp_lost_m)
         carry = carry.replace(env_state=env_state, net_state=net_state, law_state=law_state,

@@ -161,7 +161,7 @@ def test_same_seeds_agree_across_backends_under_pd():
         config = ValveConfig(shape="mixed", backend=backend)
         env = envs.make("valve", config)
         policy = pd.make_policy(env, pd.PDConfig(), ControlLawConfig())
-        results[backend] = evaluate.evaluate(config, policy, lambda key: jnp.zeros((), jnp.int32), 3,
+        results[backend] = evaluate.evaluate(config, policy, pd.init_state, 3,
                                              AGREEMENT_ITERATIONS, jax.random.PRNGKey(0), 0.5, env=env)
     mjx, native = results["mjx"], results["mujoco"]
     square, triangle, circle = (SHAPES.index(s) for s in SHAPES)

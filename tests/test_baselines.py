@@ -155,7 +155,7 @@ def test_pd_on_the_full_task_reaches_grasps_and_turns_every_shape():
     config = ValveConfig(task="full", shape="mixed")
     env = envs.make("valve", config)
     policy = pd.make_policy(env, pd.PDConfig(), ControlLawConfig())
-    result = evaluate.evaluate(config, policy, lambda key: jnp.zeros((), jnp.int32), n_envs=3,
+    result = evaluate.evaluate(config, policy, pd.init_state, n_envs=3,
                                iterations=1500, key=jax.random.PRNGKey(0), tolerance_deg=0.5, env=env)
     assert result["converged"].all(), result["final_error_deg"]
     assert result["final_error_deg"].max() < 0.5

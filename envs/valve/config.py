@@ -70,6 +70,12 @@ class SceneConfig:
     # (the same radius and cylindrical half-height, plus rounded caps of that radius above and
     # below). Its side, where the pads squeeze it, is the same either way.
     circle_geom: str = "cylinder"
+    # The circle's own contact softness (MuJoCo's solref = (timeconst_s, dampratio) and
+    # solimp = (dmin, dmax, width_m)). None keeps the handle class's 0.01 1 / 0.95 0.99 0.001,
+    # shared by every handle and pad. Set, the circle geom gets priority 1, so its contacts
+    # with the pads use these numbers and the square's and triangle's stay as they are.
+    circle_solref: Optional[Tuple[float, float]] = None
+    circle_solimp: Optional[Tuple[float, float, float]] = None
     ctrl_dt_s: float = 0.01
     # The solver and time step come from a named preset (PHYSICS_PRESETS); None takes the
     # preset's value, and a built config holds the resolved numbers, so config.json records
@@ -100,6 +106,17 @@ class SceneConfig:
         check_range("scene.gripper_kp", self.gripper_kp, 0.0, low_inclusive=False)
         check_range("scene.grip_force_n", self.grip_force_n, 0.0, low_inclusive=False)
         check_choice("scene.circle_geom", self.circle_geom, CIRCLE_GEOMS)
+        if self.circle_solref is not None:
+            if len(self.circle_solref) != 2:
+                fail("scene.circle_solref", self.circle_solref, "must be two numbers (timeconst_s, dampratio) or None")
+            check_range("scene.circle_solref[0]", self.circle_solref[0], 0.0, 1.0, low_inclusive=False)
+            check_range("scene.circle_solref[1]", self.circle_solref[1], 0.0, 10.0, low_inclusive=False)
+        if self.circle_solimp is not None:
+            if len(self.circle_solimp) != 3:
+                fail("scene.circle_solimp", self.circle_solimp, "must be three numbers (dmin, dmax, width_m) or None")
+            check_range("scene.circle_solimp[0]", self.circle_solimp[0], 0.0, 1.0, low_inclusive=False, high_inclusive=False)
+            check_range("scene.circle_solimp[1]", self.circle_solimp[1], 0.0, 1.0, low_inclusive=False, high_inclusive=False)
+            check_range("scene.circle_solimp[2]", self.circle_solimp[2], 0.0, 0.1, low_inclusive=False)
         self._resolve_preset()
         check_range("scene.sim_dt_s", self.sim_dt_s, 1e-4, 0.02)
         check_range("scene.ctrl_dt_s", self.ctrl_dt_s, self.sim_dt_s, 0.2)

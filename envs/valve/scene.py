@@ -183,7 +183,7 @@ def build_mjcf(config: ValveConfig, native: bool = False) -> str:
         <geom class="visual" type="cylinder" size="0.008 {STEM_LENGTH_M / 2}" pos="0 0 {STEM_LENGTH_M / 2}"/>
         <geom name="{HANDLE_GEOMS['square']}" class="handle" type="box" size="{hw} {hw} {hh}" pos="0 0 {handle_z}"/>
         <geom name="{HANDLE_GEOMS['triangle']}" class="handle" type="mesh" mesh="triangle_prism" pos="0 0 {handle_z}"/>
-        <geom name="{HANDLE_GEOMS['circle']}" class="handle" type="{s.circle_geom}" size="{hw} {hh}" pos="0 0 {handle_z}"/>
+        <geom name="{HANDLE_GEOMS['circle']}" class="handle" type="{s.circle_geom}" size="{hw} {hh}" pos="0 0 {handle_z}"{_circle_contact_xml(s)}/>
         <site name="{HANDLE_SITE}" pos="0 0 {handle_z}" size="0.004"/>
       </body>
     </body>
@@ -193,6 +193,21 @@ def build_mjcf(config: ValveConfig, native: bool = False) -> str:
   </actuator>{_native_sensor_xml() if native else ""}
 </mujoco>
 """
+
+
+def _circle_contact_xml(s) -> str:
+    """The circle geom's own solref/solimp attributes (scene.circle_solref/_solimp), if set.
+
+    priority="1" makes MuJoCo and MJX take the circle's parameters for its pad contacts
+    outright instead of mixing them with the pad's, so the pads' contacts with the square
+    and the triangle keep the shared class values.
+    """
+    attrs = ""
+    if s.circle_solref is not None:
+        attrs += ' solref="{} {}"'.format(*s.circle_solref)
+    if s.circle_solimp is not None:
+        attrs += ' solimp="{} {} {}"'.format(*s.circle_solimp)
+    return ' priority="1"' + attrs if attrs else ""
 
 
 def _native_sensor_xml() -> str:

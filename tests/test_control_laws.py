@@ -1,0 +1,105 @@
+"""The control law's held-grasp estimate (control_laws.held_estimate, tool_twist_rad)."""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from netaif_jax import control_laws
+from netaif_jax.config import ControlLawConfig
+
+DT_S = 0.01
+
+
+def _rotation_z(angle_rad: float) -> np.ndarray:
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _info(observed_pos, grip_pos, observed_angle, tool_angle):
+    """The four info fields held_estimate reads, for a tool pointing down a vertical valve axis."""
+    grip_mat = _rotation_z(tool_angle) @ np.diag([1.0, -1.0, -1.0])   # tool z down, x at tool_angle
+    return {"observed_handle_pos_m": jnp.asarray(observed_pos, jnp.float32),
+            "grip_pos_m": jnp.asarray(grip_pos, jnp.float32),
+            "observed_valve_angle_rad": jnp.asarray(observed_angle, jnp.float32),
+            "grip_mat": jnp.asarray(grip_mat, jnp.float32)}
+
+
+AXIS = jnp.array([0.0, 0.0, 1.0])
+
+
+def test_tool_twist_is_the_tool_x_axis_angle_about_the_valve_axis():
+    for angle in (-2.5, -0.3, 0.0, 0.7, 3.0):
+        twist = control_laws.tool_twist_rad(_info([0, 0, 0], [0, 0, 0], 0.0, angle)["grip_mat"], AXIS)
+        assert float(control_laws._wrap(twist - angle)) == pytest.approx(0.0, abs=1e-5)
+
+
+def test_off_by_default_passes_the_observed_pose_through():
+    info = _info([0.3, 0.01, 0.2], [0.29, 0.0, 0.2], 0.4, 1.0)
+    pos, angle, state = control_laws.held_estimate(info, ControlLawConfig(), control_laws.init_law_state(),
+                                                   jnp.asarray(True), AXIS, DT_S)
+    np.testing.assert_array_equal(pos, info["observed_handle_pos_m"])
+    assert float(angle) == float(info["observed_valve_angle_rad"])
+    assert int(state.held_steps) == 1 and float(jnp.abs(state.handle_offset_m).max()) == 0.0
+
+
+def test_estimate_averages_sensor_noise_away_and_follows_the_arm():
+    """A held valve turning with the tool (true offset: angle = twist + 0.2 rad; handle 3 mm off
+    the grip), seen through white noise of 2 cm and 0.2 rad: the estimate's error after 1,000
+    steps is a small fraction of the noise, and its first step is the observation itself."""
+    law = ControlLawConfig(held_position_time_s=2.0, held_angle_time_s=2.0)
+    step = jax.jit(lambda info, state: control_laws.held_estimate(info, law, state, jnp.asarray(True), AXIS, DT_S))
+    rng = np.random.default_rng(0)
+    state = control_laws.init_law_state()
+    pos_err, angle_err = [], []
+    for t in range(1000):
+        tool = 0.002 * t                                  # the arm turns the valve, ~1.1 deg/s
+        grip = np.array([0.3 + 1e-5 * t, 0.0, 0.2])       # and moves a little
+        true_pos, true_angle = grip + np.array([0.003, 0.0, 0.0]), tool + 0.2
+        info = _info(true_pos + rng.normal(0, 0.02, 3), grip, true_angle + rng.normal(0, 0.2), tool)
+        pos, angle, state = step(info, state)
+        if t == 0:
+            assert float(angle) == pytest.approx(float(info["observed_valve_angle_rad"]), abs=1e-5)
+        pos_err.append(np.linalg.norm(np.asarray(pos) - true_pos))
+        angle_err.append(abs(float(angle) - true_angle))
+    # Exponential smoothing over tau = 2 s at 10 ms divides white noise by sqrt(2 tau / dt) = 20.
+    assert np.mean(pos_err[-200:]) < 0.004, np.mean(pos_err[-200:])        # noise: 2 cm per axis
+    assert np.mean(angle_err[-200:]) < 0.02, np.mean(angle_err[-200:])     # noise: 0.2 rad
+
+
+def test_a_lost_grasp_restarts_the_estimate():
+    law = ControlLawConfig(held_position_time_s=2.0, held_angle_time_s=2.0)
+    info = _info([0.31, 0.0, 0.2], [0.3, 0.0, 0.2], 0.5, 0.1)
+    state = control_laws.init_law_state()
+    for _ in range(5):
+        _, _, state = control_laws.held_estimate(info, law, state, jnp.asarray(True), AXIS, DT_S)
+    assert int(state.held_steps) == 5 and float(state.handle_offset_m[0]) > 0
+    pos, angle, state = control_laws.held_estimate(info, law, state, jnp.asarray(False), AXIS, DT_S)
+    assert int(state.held_steps) == 0 and float(jnp.abs(state.handle_offset_m).max()) == 0.0
+    np.testing.assert_array_equal(pos, info["observed_handle_pos_m"])   # not holding: the sensor's
+    assert float(angle) == float(info["observed_valve_angle_rad"])
+
+
+def test_bad_time_constant_fails_naming_the_field():
+    with pytest.raises(Exception, match="control_law.held_angle_time_s"):
+        ControlLawConfig(held_angle_time_s=-1.0)
+
+
+def test_tool_twist_turns_with_the_grasped_valve_on_the_real_scene(turn_env, wrist_run):
+    """The commanded 45 deg wrist turn (conftest): the tool's twist about the valve axis changes
+    by the valve's own turn, up to the grasp's creep (< 8 deg, test_env's bound), same sign."""
+    from conftest import block
+    _, (state0, final, _) = wrist_run
+    envs_ = block("default")
+
+    def twist(info):
+        return np.asarray(jax.vmap(control_laws.tool_twist_rad)(jnp.asarray(info["grip_mat"]),
+                                                               jnp.asarray(info["observed_valve_axis"])))
+    turned_tool = np.degrees(control_laws._wrap(jnp.asarray(twist(final.info) - twist(state0.info))))[envs_]
+    turned_valve = np.degrees(final.info["valve_angle_rad"] - state0.info["valve_angle_rad"])[envs_]
+    assert (turned_valve < -35.0).all(), turned_valve
+    assert (np.abs(turned_tool - turned_valve) < 8.0).all(), (turned_tool, turned_valve)
