@@ -198,6 +198,9 @@ class ControlLawConfig(_Config):
     # moving valve, and a slow slip is still corrected. The numbers are the smoothing time
     # constants in seconds; 0 (the default): off, the observed values as before.
     held_position_time_s: float = 0.0
+    # With held_position_time_s on: offsets smaller than this (m) are not corrected at all, larger
+    # ones only by their excess (0: every offset is corrected).
+    held_position_deadband_m: float = 0.0
     held_angle_time_s: float = 0.0
 
     def __post_init__(self):
@@ -205,6 +208,7 @@ class ControlLawConfig(_Config):
             check_range(f"control_law.{name}", getattr(self, name), 0.0, 1.0)
         for name in ("held_position_time_s", "held_angle_time_s"):
             check_range(f"control_law.{name}", getattr(self, name), 0.0, 600.0)
+        check_range("control_law.held_position_deadband_m", self.held_position_deadband_m, 0.0, 0.05)
         for name in ("angle_gain", "position_gain", "gripper_gain"):
             check_range(f"control_law.{name}", getattr(self, name), 0.0, low_inclusive=False)
         check_range("control_law.damping", self.damping, 0.0)

@@ -46,6 +46,7 @@ class LawGains:
     grasp_position_trust: jax.Array
     grasp_axis_trust: jax.Array
     held_position_time_s: jax.Array
+    held_position_deadband_m: jax.Array
     held_angle_time_s: jax.Array
 
     @classmethod
@@ -154,8 +155,8 @@ def held_estimate(info, law: ControlLawConfig, state: LawState, holding, valve_a
     between them, which is constant until the grasp slips: averaging that offset removes the
     sensor's noise without the lag of filtering the moving pose itself. With
     held_position_time_s = tau > 0, the law aims the grip at grip site + an exponentially
-    smoothed offset (time constant tau, starting from 0: a fresh grasp is at the handle).
-    With held_angle_time_s = tau > 0, the observed valve angle is replaced by the tool's twist
+    smoothed offset (time constant tau, starting from 0: a fresh grasp is at the handle), less
+    held_position_deadband_m (an offset inside it is not corrected). With held_angle_time_s = tau > 0, the observed valve angle is replaced by the tool's twist
     about the valve axis + a smoothed offset (a running mean from the grasp's first step,
     then exponential with time constant tau). Both off (0, the default): the observed values,
     the same floats as before. Returns (handle_pos_m [3], valve_angle_rad [], new LawState).
@@ -175,7 +176,13 @@ def held_estimate(info, law: ControlLawConfig, state: LawState, holding, valve_a
     gain = jnp.maximum(1.0 / steps.astype(jnp.float32).clip(1.0), rate(law.held_angle_time_s))
     angle_offset = state.angle_offset_rad + gain * _wrap(observed_angle - twist - state.angle_offset_rad)
     angle_offset = jnp.where(angle_on, _wrap(angle_offset), 0.0)
-    handle_pos = jnp.where(pos_on, info["grip_pos_m"] + offset, observed_pos)
+    # A deadband on the smoothed offset (held_position_deadband_m; 0: none): inside it the grip
+    # counts as on the handle (no position error at all, as with full trust), beyond it only the
+    # excess is corrected, so a slow slip is stopped there while noise inside it is ignored.
+    size = jnp.linalg.norm(offset)
+    shrink = jnp.where(law.held_position_deadband_m > 0,
+                       jnp.maximum(size - law.held_position_deadband_m, 0.0) / jnp.maximum(size, 1e-12), 1.0)
+    handle_pos = jnp.where(pos_on, info["grip_pos_m"] + shrink * offset, observed_pos)
     # The branch of twist + offset nearest the observed angle: the valve may turn past +-pi.
     angle = jnp.where(angle_on, observed_angle + _wrap(twist + angle_offset - observed_angle), observed_angle)
     return handle_pos, angle, state.replace(held_steps=steps, handle_offset_m=offset, angle_offset_rad=angle_offset)
