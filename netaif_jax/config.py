@@ -202,6 +202,9 @@ class ControlLawConfig(_Config):
     # ones only by their excess (0: every offset is corrected).
     held_position_deadband_m: float = 0.0
     held_angle_time_s: float = 0.0
+    # Feed-forward for a moving valve (control_laws.led_pose): aim at the observed pose
+    # extrapolated this many seconds ahead along its observed rate. 0 (the default): off.
+    lead_time_s: float = 0.0
 
     def __post_init__(self):
         for name in ("grasp_position_trust", "grasp_axis_trust"):
@@ -209,6 +212,7 @@ class ControlLawConfig(_Config):
         for name in ("held_position_time_s", "held_angle_time_s"):
             check_range(f"control_law.{name}", getattr(self, name), 0.0, 600.0)
         check_range("control_law.held_position_deadband_m", self.held_position_deadband_m, 0.0, 0.05)
+        check_range("control_law.lead_time_s", self.lead_time_s, 0.0, 5.0)
         for name in ("angle_gain", "position_gain", "gripper_gain"):
             check_range(f"control_law.{name}", getattr(self, name), 0.0, low_inclusive=False)
         check_range("control_law.damping", self.damping, 0.0)

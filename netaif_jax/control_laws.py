@@ -48,6 +48,7 @@ class LawGains:
     held_position_time_s: jax.Array
     held_position_deadband_m: jax.Array
     held_angle_time_s: jax.Array
+    lead_time_s: jax.Array
 
     @classmethod
     def of(cls, config: ControlLawConfig, batch: int | None = None) -> "LawGains":
@@ -123,14 +124,52 @@ class LawState:
     held_steps: jax.Array         # int32 []: control steps since the grasp last began to hold
     handle_offset_m: jax.Array    # [3]: estimate of observed handle position - grip site, while held
     angle_offset_rad: jax.Array   # []: estimate of observed valve angle - tool twist, while held
+    steps: jax.Array              # int32 []: control steps since reset
+    previous_pos_m: jax.Array     # [3]: last step's observed handle position (lead_time_s)
+    previous_axis: jax.Array      # [3]: last step's observed valve axis
+    pos_rate_m_s: jax.Array       # [3]: smoothed rate of the observed handle position
+    axis_rate_per_s: jax.Array    # [3]: smoothed rate of the observed valve axis
 
 
 def init_law_state(batch: int | None = None) -> LawState:
     """Law state at reset: the first sub-goal, no grasp history. [] leaves, or [batch, ...]."""
     lead = () if batch is None else (batch,)
+    vector = jnp.zeros(lead + (3,), jnp.float32)
     return LawState(phase=jnp.zeros(lead, jnp.int32), held_steps=jnp.zeros(lead, jnp.int32),
-                    handle_offset_m=jnp.zeros(lead + (3,), jnp.float32),
-                    angle_offset_rad=jnp.zeros(lead, jnp.float32))
+                    handle_offset_m=vector, angle_offset_rad=jnp.zeros(lead, jnp.float32),
+                    steps=jnp.zeros(lead, jnp.int32), previous_pos_m=vector, previous_axis=vector,
+                    pos_rate_m_s=vector, axis_rate_per_s=vector)
+
+
+# The rate the lead extrapolates with is the observed pose's finite difference, smoothed over
+# this time constant: long enough to average a step's rounding, short next to the paper's
+# 10 s valve circle.
+LEAD_RATE_TIME_S = 0.05
+
+
+def led_pose(info, law: ControlLawConfig, state: LawState, ctrl_dt_s: float):
+    """Feed-forward for a moving valve (control_law.lead_time_s = T; 0: off, the observed pose).
+
+    A law that only corrects the error it sees lags a moving handle by (speed / loop gain), and
+    a held grasp pulled by that lag slips off. With T > 0 the law aims at where the handle will
+    be T seconds on: observed pose + T x its rate (the observed pose's finite difference,
+    smoothed over LEAD_RATE_TIME_S; the first step has no rate). The axis is extrapolated the
+    same way and renormalized. Returns (handle_pos_m [3], valve_axis [3], new LawState).
+    """
+    pos, axis = info["observed_handle_pos_m"], info["observed_valve_axis"]
+    started = state.steps > 0
+    gain = -jnp.expm1(-ctrl_dt_s / LEAD_RATE_TIME_S)
+    pos_rate = jnp.where(started, state.pos_rate_m_s + gain * ((pos - state.previous_pos_m) / ctrl_dt_s
+                                                               - state.pos_rate_m_s), 0.0)
+    axis_rate = jnp.where(started, state.axis_rate_per_s + gain * ((axis - state.previous_axis) / ctrl_dt_s
+                                                                   - state.axis_rate_per_s), 0.0)
+    on = law.lead_time_s > 0
+    led_pos = jnp.where(on, pos + law.lead_time_s * pos_rate, pos)
+    led_axis = axis + law.lead_time_s * axis_rate
+    led_axis = jnp.where(on, led_axis / jnp.maximum(jnp.linalg.norm(led_axis), 1e-9), axis)
+    state = state.replace(steps=state.steps + 1, previous_pos_m=pos, previous_axis=axis,
+                          pos_rate_m_s=pos_rate, axis_rate_per_s=axis_rate)
+    return led_pos, led_axis, state
 
 
 def _wrap(angle_rad: jax.Array) -> jax.Array:
@@ -188,6 +227,13 @@ def held_estimate(info, law: ControlLawConfig, state: LawState, holding, valve_a
     return handle_pos, angle, state.replace(held_steps=steps, handle_offset_m=offset, angle_offset_rad=angle_offset)
 
 
+def _with_lead(info, law: ControlLawConfig, state: LawState, ctrl_dt_s: float) -> dict:
+    """A copy of `info` whose observed handle position and valve axis are led_pose's (the same
+    arrays with the lead off), with the new LawState under "_law_state"."""
+    pos, axis, state = led_pose(info, law, state, ctrl_dt_s)
+    return {**info, "observed_handle_pos_m": pos, "observed_valve_axis": axis, "_law_state": state}
+
+
 def _gripper_error(env, env_state, target_opening_m: float, law: ControlLawConfig) -> jax.Array:
     ctrl = env_state.pipeline_state.ctrl[env.index["finger_actuators"]].mean()
     return law.gripper_gain * (target_opening_m - ctrl)
@@ -205,7 +251,8 @@ def governed_angle_error(info, law: ControlLawConfig, valve_angle_rad=None) -> j
 def turn_error(env, model, env_state, state: LawState, law: ControlLawConfig) -> Tuple[jax.Array, LawState]:
     """Turn task: [dq_1..dq_6, gripper] that holds the grasp aligned and turns by the angle
     error, and the new LawState."""
-    info = env_state.info
+    info = _with_lead(env_state.info, law, state, env.config.scene.ctrl_dt_s)
+    state = info.pop("_law_state")
     holding = jnp.asarray(True)   # the turn task holds from the start
     handle_pos, valve_axis = held_pose(info, law, holding)
     handle_pos_est, angle, state = held_estimate(info, law, state, holding, valve_axis, env.config.scene.ctrl_dt_s)
@@ -219,7 +266,8 @@ def turn_error(env, model, env_state, state: LawState, law: ControlLawConfig) ->
 
 def full_error(env, model, env_state, state: LawState, law: ControlLawConfig) -> Tuple[jax.Array, LawState]:
     """Full task: reach above the handle, descend, grasp, then turn. Returns (error [7], LawState)."""
-    info = env_state.info
+    info = _with_lead(env_state.info, law, state, env.config.scene.ctrl_dt_s)
+    state = info.pop("_law_state")
     phase = state.phase
     s = env.config.scene
     axis = info["observed_valve_axis"]

@@ -424,10 +424,10 @@ class TurnLaw:
         self.max_angle_error_rad = float(law.get("max_angle_error_rad", 0.0))  # artifacts before it: off
         self.grasp_position_trust = float(law.get("grasp_position_trust", 0.0))   # control_laws.held_pose
         self.grasp_axis_trust = float(law.get("grasp_axis_trust", 0.0))
-        for name in ("held_position_time_s", "held_angle_time_s"):   # control_laws.held_estimate
+        for name in ("held_position_time_s", "held_angle_time_s", "lead_time_s"):   # laws with state
             if float(law.get(name, 0.0)) > 0:
-                raise ArtifactError(f"control_law.{name}={law[name]}: the held-grasp offset estimate is not in "
-                                    "this runtime; export with it at 0")
+                raise ArtifactError(f"control_law.{name}={law[name]}: the control law's state (held-grasp "
+                                    "estimate, lead) is not in this runtime; export with it at 0")
         self.kinematics = Kinematics(manifest["kinematics"])
         self.slices, start = {}, 0
         for name, size in manifest["observation"]["fields"]:
