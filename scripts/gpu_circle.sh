@@ -22,16 +22,17 @@ CAPSULE_IR30="env.scene.circle_geom=capsule;env.scene.physics_preset=custom;env.
 # "cylinder=env.scene.circle_geom=cylinder" to rerun it.
 VARIANTS=${VARIANTS:-"capsule=env.scene.circle_geom=capsule capsule_ir30=$CAPSULE_IR30"}
 GRID="table4=default,A:0.75,B:0.75,C:0.75:$SEEDS"
-last=$(($(nproc) - 1))
+# NATIVE_CORES (default 2 to the last core): where the native grid runs.
+NATIVE_CORES=${NATIVE_CORES:-2-$(($(nproc) - 1))}
 
 sets_of() {   # LABEL=A;B -> --set A --set B
   local IFS=';'; for s in ${1#*=}; do printf -- '--set %s ' "$s"; done
 }
 
-# Native on CPU cores 2..last (the GPU job keeps 0-1 for its host work), one variant after another.
+# Native on NATIVE_CORES (the GPU job keeps 0-1 for its host work), one variant after another.
 (
   for v in $VARIANTS; do
-    JAX_PLATFORMS=cpu taskset -c "2-$last" timeout "$LIMIT_S" python3 scripts/reliability.py \
+    JAX_PLATFORMS=cpu taskset -c "$NATIVE_CORES" timeout "$LIMIT_S" python3 scripts/reliability.py \
       --label "native_${v%%=*}" --backend mujoco $(sets_of "$v") --stage "$GRID" \
       --out "$OUT/table4" > "$OUT/native_${v%%=*}.log" 2>&1
   done

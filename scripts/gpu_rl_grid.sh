@@ -7,6 +7,7 @@
 # JAX on the GPU) on the cores left over. Everything comes back as $OUT/grid.tgz.
 #   [JOBS="label:seed ..."] bash scripts/gpu_rl_grid.sh SPEC.json [LIMIT_S] [GPU_SPEC.json]
 # JOBS: the (label, training seed) pairs to run, one process each (default: every label, all seeds);
+# FIRST_CORE (default 0): the first core of the first pair, to share the host with another job.
 # JOBS=none runs only GPU_SPEC, e.g. PPO on MJX beside the CPU runs:
 #   JOBS=none bash scripts/gpu_rl_grid.sh baselines/specs/experiment2.json 540 baselines/specs/experiment2_gpu.json
 set -u
@@ -21,13 +22,13 @@ i=0
 for job in $jobs; do
   [ "$job" = none ] && continue
   label=${job%%:*}; seed=${job#*:}
-  cores="$((2 * i)),$((2 * i + 1))"
+  cores="$((${FIRST_CORE:-0} + 2 * i)),$((${FIRST_CORE:-0} + 2 * i + 1))"
   JAX_PLATFORMS=cpu taskset -c "$cores" timeout "$limit" python3 -m experiments.cli rl-grid --spec "$spec" \
     --out "$grid" --only "$label" --seeds "$seed" > "$OUT/${label}_seed$seed.log" 2>&1 &
   i=$((i + 1))
 done
 if [ -n "$gpu_spec" ]; then
-  taskset -c "$((2 * i))-$(($(nproc) - 1))" timeout "$limit" python3 -m experiments.cli rl-grid --spec "$gpu_spec" \
+  taskset -c "$((${FIRST_CORE:-0} + 2 * i))-$(($(nproc) - 1))" timeout "$limit" python3 -m experiments.cli rl-grid --spec "$gpu_spec" \
     --out "$OUT/grid_gpu" > "$OUT/gpu.log" 2>&1 &
 fi
 wait

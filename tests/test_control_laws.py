@@ -103,3 +103,21 @@ def test_tool_twist_turns_with_the_grasped_valve_on_the_real_scene(turn_env, wri
     turned_valve = np.degrees(final.info["valve_angle_rad"] - state0.info["valve_angle_rad"])[envs_]
     assert (turned_valve < -35.0).all(), turned_valve
     assert (np.abs(turned_tool - turned_valve) < 8.0).all(), (turned_tool, turned_valve)
+
+
+def test_lead_extrapolates_a_moving_handle_and_is_off_by_default():
+    """A handle moving at 3 cm/s along x: after the rate settles (0.05 s smoothing), the led
+    position is T = 0.2 s ahead of the observed one; with the lead off it is the observation."""
+    def run(law):
+        state = control_laws.init_law_state()
+        for t in range(60):
+            pos = np.array([0.3 + 0.03 * DT_S * t, 0.0, 0.2])
+            info = {"observed_handle_pos_m": jnp.asarray(pos, jnp.float32),
+                    "observed_valve_axis": jnp.asarray([0.0, 0.0, 1.0], jnp.float32)}
+            led, axis, state = control_laws.led_pose(info, law, state, DT_S)
+        return np.asarray(led), np.asarray(axis), pos
+    led, axis, pos = run(ControlLawConfig(lead_time_s=0.2))
+    np.testing.assert_allclose(led - pos, [0.2 * 0.03, 0.0, 0.0], atol=2e-4)
+    np.testing.assert_allclose(axis, [0.0, 0.0, 1.0], atol=1e-6)   # a still axis is not extrapolated
+    led_off, _, pos = run(ControlLawConfig())
+    np.testing.assert_array_equal(led_off, pos.astype(np.float32))
