@@ -13,7 +13,7 @@ law = ControlLawConfig()
 orig = control_laws.spd_solve
 def make(solver):
     control_laws.spd_solve = solver
-    f = jax.jit(jax.vmap(lambda m, s: control_laws.turn_error(env, m, s, law), in_axes=(in_axes, 0)))
+    f = jax.jit(jax.vmap(lambda m, s: control_laws.turn_error(env, m, s, control_laws.init_law_state(), law)[0], in_axes=(in_axes, 0)))
     f(models, states).block_until_ready(); return f
 f_lu, f_ch = make(jnp.linalg.solve), make(orig)
 control_laws.spd_solve = orig

@@ -165,7 +165,7 @@ def test_numpy_control_law_matches_jax_turn_error(pipeline):
     controller = deploy.Controller.load(pipeline["artifact"])
     carry = pipeline["carry"]
     models, in_axes = experiment.models(carry.model_keys, carry.shape_ids)
-    law = jax.jit(jax.vmap(lambda m, s: control_laws.turn_error(env, m, s, TRAIN.control_law), in_axes=(in_axes, 0)))
+    law = jax.jit(jax.vmap(lambda m, s: control_laws.turn_error(env, m, s, control_laws.init_law_state(), TRAIN.control_law)[0], in_axes=(in_axes, 0)))
     fresh = pipeline["init_fn"](jax.random.PRNGKey(7))[1]
     for state, tolerance in ((fresh.env_state, 1e-5), (carry.env_state, 2e-3)):
         jax_error = np.asarray(law(models, state))
@@ -215,7 +215,7 @@ def test_numpy_control_law_matches_jax_with_grasp_trust(pipeline):
     obs[:, observation_slice("observed_valve_axis")] = np.asarray(info["observed_valve_axis"])
     errors = {}
     for name, law_config in (("trusting", trusting), ("plain", TRAIN.control_law)):
-        law = jax.jit(jax.vmap(lambda m, s: control_laws.turn_error(env, m, s, law_config), in_axes=(in_axes, 0)))
+        law = jax.jit(jax.vmap(lambda m, s: control_laws.turn_error(env, m, s, control_laws.init_law_state(), law_config)[0], in_axes=(in_axes, 0)))
         errors[name] = np.asarray(law(models, state))
     for b in range(TRAIN.envs):
         finger = float(np.asarray(state.pipeline_state.ctrl)[b, env.index["finger_actuators"]].mean())

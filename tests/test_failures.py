@@ -101,13 +101,13 @@ def test_full_task_law_regrasps_after_a_lost_grasp(full_env):
     from netaif_jax import control_laws
     from netaif_jax.config import ControlLawConfig
     state = jax.jit(full_env.reset)(jax.random.PRNGKey(0))
-    turn = jnp.asarray(len(control_laws.PHASES) - 1, jnp.int32)
+    turn = control_laws.init_law_state().replace(phase=jnp.asarray(len(control_laws.PHASES) - 1, jnp.int32))
     assert float(state.metrics["grip_distance_m"]) > 0.05
     law = ControlLawConfig()
-    _, phase = control_laws.full_error(full_env, full_env.sys, state, turn, law)
-    assert control_laws.PHASES[int(phase)] == "reach"
-    _, phase = control_laws.full_error(full_env, full_env.sys, state, turn, law.replace(regrasp_distance_m=0.0))
-    assert control_laws.PHASES[int(phase)] == "turn"
+    _, law_state = control_laws.full_error(full_env, full_env.sys, state, turn, law)
+    assert control_laws.PHASES[int(law_state.phase)] == "reach"
+    _, law_state = control_laws.full_error(full_env, full_env.sys, state, turn, law.replace(regrasp_distance_m=0.0))
+    assert control_laws.PHASES[int(law_state.phase)] == "turn"
 
 
 def test_converged_interval_is_wilson_and_bounds_a_perfect_record():
