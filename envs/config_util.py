@@ -89,6 +89,13 @@ def from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
     legacy = getattr(cls, "_preset_before_presets", None)
     if preset and legacy and preset not in data and set(cls._preset_fields) & set(data):
         kwargs[preset] = legacy
+    # A config that a run wrote (it holds cls._written_marker, a field every written config of
+    # the class has) before a field existed ran under that field's value of the time, which may
+    # not be today's default (SceneConfig.circle_geom: "cylinder"). A user's partial dict
+    # without the marker takes today's defaults.
+    added_later = getattr(cls, "_values_before_fields", {})
+    if added_later and getattr(cls, "_written_marker", None) in data:
+        kwargs.update({name: value for name, value in added_later.items() if name not in data})
     for name, value in data.items():
         hint = hints[name]
         sub_path = f"{path + '.' if path else ''}{name}"

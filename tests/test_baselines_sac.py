@@ -77,15 +77,20 @@ def test_sac_trains_in_segments_through_brax_s_checkpoint_restore(env, tmp_path)
     counts add up to the plan."""
     from baselines import resumable
     from netaif_jax import checkpoint
-    overrides = {**TINY_SAC, "num_timesteps": 4096}
+    # num_evals 2: brax evaluates once before training, on segment 2 the restored policy
+    # (the path that broke on numpy arrays from brax's loader, 2026-12-18).
+    overrides = {**TINY_SAC, "num_timesteps": 4096, "num_evals": 2}
     _, params, hyper, _, curve, plan = resumable.train(methods.get("sac"), env, 0, overrides, str(tmp_path), segment_steps=2048,
                                                        log=lambda text: None)
     assert plan["segments"] == 2 and [p["prefill_env_steps"] for p in plan["per_segment"]] == [256, 256]
     assert curve[-1]["env_steps"] == plan["env_steps"] == checkpoint.latest_step(str(tmp_path / "policy_checkpoint"))
     assert hyper["network"] == {} and not (tmp_path / "brax_sac_restore").exists()
-    first = curve[0]["env_steps"]
+    # One evaluation before training (segment 1's only: segment 2's restored one is not
+    # recorded), then one at the end of each segment.
+    first = plan["per_segment"][0]["env_steps"]
+    assert [point["env_steps"] for point in curve] == [0, first, plan["env_steps"]]
     restored, record = checkpoint.restore_policy(str(tmp_path / "policy_checkpoint"), params)
-    assert record["segments_done"] == 2 and first == plan["per_segment"][0]["env_steps"]
+    assert record["segments_done"] == 2
     # What segment 3 would restore: this policy, as brax's own loader reads it back, with the
     # device axis brax's replicated training state needs.
     from brax.training.agents.sac import checkpoint as sac_checkpoint
