@@ -131,19 +131,19 @@ def netaif_on_both():
 
 
 def test_same_seeds_agree_across_backends_under_netaif(netaif_on_both):
-    """Measured (300 iterations): the error traces stay within 2.1 / 0.5 deg for the square and
-    the triangle (0.3 / 1.1 before issue 24's defaults: a 2% growth bound redraws on smaller
-    differences, so a redraw may land an iteration apart on the two backends); the circle's
-    differ by up to 17 deg, because MJX's capsule-cylinder contact lets the held circle slip
-    where native MuJoCo's does not (BENCHMARKS.md, "Physics backends"). The networks are the
-    same: same keys, same initial weights."""
+    """Measured (300 iterations): the error traces stay within 2.2 / 0.7 / 0.75 deg for the
+    square, the triangle and the circle (0.3 / 1.1 for the first two before issue 24's defaults:
+    a 2% growth bound redraws on smaller differences, so a redraw may land an iteration apart
+    on the two backends). Until 2026-12-18 the circle was a cylinder, whose traces differed by
+    up to 17 deg: MJX's capsule-cylinder contact let the held circle slip where native MuJoCo's
+    did not (docs/backends/README.md). The networks are the same: same keys, same weights."""
     mjx, native = netaif_on_both["mjx"], netaif_on_both["mujoco"]
     np.testing.assert_array_equal(mjx["shape_id"], native["shape_id"])
     np.testing.assert_array_equal(np.asarray(mjx["params"].uniselector_table), np.asarray(native["params"].uniselector_table))
     difference = np.abs(mjx["error_trace_deg"] - native["error_trace_deg"]).max(axis=0)   # [3] per env
     square, triangle, circle = (SHAPES.index(s) for s in SHAPES)
     assert difference[square] < 4.0 and difference[triangle] < 4.0, difference
-    assert difference[circle] < 30.0, difference
+    assert difference[circle] < 3.0, difference
     # Both turn every valve most of the way and keep hold of it.
     assert (mjx["error_trace_deg"][-1] < 35.0).all() and (native["error_trace_deg"][-1] < 35.0).all()
     np.testing.assert_allclose(mjx["grip_distance_m"], native["grip_distance_m"], atol=0.005)

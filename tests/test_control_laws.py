@@ -89,22 +89,6 @@ def test_bad_time_constant_fails_naming_the_field():
         ControlLawConfig(held_angle_time_s=-1.0)
 
 
-def test_tool_twist_turns_with_the_grasped_valve_on_the_real_scene(turn_env, wrist_run):
-    """The commanded 45 deg wrist turn (conftest): the tool's twist about the valve axis changes
-    by the valve's own turn, up to the grasp's creep (< 8 deg, test_env's bound), same sign."""
-    from conftest import block
-    _, (state0, final, _) = wrist_run
-    envs_ = block("default")
-
-    def twist(info):
-        return np.asarray(jax.vmap(control_laws.tool_twist_rad)(jnp.asarray(info["grip_mat"]),
-                                                               jnp.asarray(info["observed_valve_axis"])))
-    turned_tool = np.degrees(control_laws._wrap(jnp.asarray(twist(final.info) - twist(state0.info))))[envs_]
-    turned_valve = np.degrees(final.info["valve_angle_rad"] - state0.info["valve_angle_rad"])[envs_]
-    assert (turned_valve < -35.0).all(), turned_valve
-    assert (np.abs(turned_tool - turned_valve) < 8.0).all(), (turned_tool, turned_valve)
-
-
 def test_lead_extrapolates_a_moving_handle_and_is_off_by_default():
     """A handle moving at 3 cm/s along x: after the rate settles (0.05 s smoothing), the led
     position is T = 0.2 s ahead of the observed one; with the lead off it is the observation."""

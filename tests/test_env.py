@@ -138,6 +138,24 @@ def test_wrist_turn_turns_each_valve_with_high_friction(turn_env, turn_batch, wr
     assert np.abs(slip[-1, SHAPES.index("square")]) < square_creep_bound_deg, slip[-1]
 
 
+def test_tool_twist_turns_with_the_grasped_valve_on_the_real_scene(turn_env, wrist_run):
+    """(netaif_jax.control_laws.tool_twist_rad, here to share this file's compiled wrist run.)
+    The commanded 45 deg wrist turn (conftest): the tool's twist about the valve axis changes
+    by the valve's own turn, up to the grasp's creep (< 8 deg, test_env's bound), same sign."""
+    import jax.numpy as jnp
+    from netaif_jax import control_laws
+    _, (state0, final, _) = wrist_run
+    envs_ = block("default")
+
+    def twist(info):
+        return np.asarray(jax.vmap(control_laws.tool_twist_rad)(jnp.asarray(info["grip_mat"]),
+                                                               jnp.asarray(info["observed_valve_axis"])))
+    turned_tool = np.degrees(control_laws._wrap(jnp.asarray(twist(final.info) - twist(state0.info))))[envs_]
+    turned_valve = np.degrees(final.info["valve_angle_rad"] - state0.info["valve_angle_rad"])[envs_]
+    assert (turned_valve < -35.0).all(), turned_valve
+    assert (np.abs(turned_tool - turned_valve) < 8.0).all(), (turned_tool, turned_valve)
+
+
 # ----- d) low friction (case C, d=0.95) lets the circle slip, not the square ---------------------
 def test_low_friction_makes_circle_slip_more_than_square(turn_env, turn_batch, wrist_run):
     actions, (state0, final, traj) = wrist_run
@@ -203,10 +221,10 @@ def test_mixed_batch_holds_all_three_shapes(turn_env, turn_batch, hold_run):
     np.testing.assert_array_equal(dist.argmin(axis=1), SHAPE_IDS)
     # (MuJoCo re-centres the triangle mesh on its centroid, h/3 = 6.7 mm off the hinge axis.)
     assert (dist.min(axis=1) < 0.01).all() and (np.sort(dist, axis=1)[:, 1] > 0.9).all()
-    # The three handles are different geoms: box, mesh, cylinder.
+    # The three handles are different geoms: box, mesh, capsule (scene.circle_geom's default).
     import mujoco
     types = turn_env.mj_model.geom_type[handles].tolist()
-    assert types == [mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_MESH, mujoco.mjtGeom.mjGEOM_CYLINDER]
+    assert types == [mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_MESH, mujoco.mjtGeom.mjGEOM_CAPSULE]
     # "mixed" without explicit ids cycles square, triangle, circle.
     np.testing.assert_array_equal(randomization.shape_ids_for(turn_env.config, 7), [0, 1, 2, 0, 1, 2, 0])
 
@@ -447,6 +465,29 @@ def test_physics_presets_resolve_record_and_switch():
     old = json.loads(legacy.to_json())
     del old["scene"]["physics_preset"]
     assert ValveConfig.from_dict(old) == legacy
+
+
+def test_circle_geom_default_and_configs_written_before_it():
+    """The circle is a capsule by default; a config a run wrote before the field existed loads
+    as the cylinder it ran with, and a user's partial dict takes today's default."""
+    import mujoco
+    assert ValveConfig().scene.circle_geom == "capsule"
+    model = scene.build_model(ValveConfig())
+    circle = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, scene.HANDLE_GEOMS["circle"])
+    assert model.geom_type[circle] == mujoco.mjtGeom.mjGEOM_CAPSULE and model.geom_priority[circle] == 0
+    written = json.loads(ValveConfig().to_json())
+    for field in ("circle_geom", "circle_solref", "circle_solimp"):
+        del written["scene"][field]
+    assert ValveConfig.from_dict(written).scene.circle_geom == "cylinder"
+    assert ValveConfig.from_dict({"scene": {"grip_force_n": 15.0}}).scene.circle_geom == "capsule"
+    # The circle's own contact softness: priority 1, so its pad contacts use it.
+    soft = ValveConfig().replace(**{"scene.circle_solimp": (0.9, 0.95, 0.001)})
+    model = scene.build_model(soft)
+    assert model.geom_priority[circle] == 1
+    np.testing.assert_allclose(model.geom_solimp[circle][:3], [0.9, 0.95, 0.001])
+    assert ValveConfig.from_json(soft.to_json()) == soft
+    with pytest.raises(ConfigError, match="scene.circle_solimp"):
+        ValveConfig().replace(**{"scene.circle_solimp": (0.9, 0.95)})
 
 
 # ----- j) `netaif env info --json` ------------------------------------------------------------------

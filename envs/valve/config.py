@@ -66,10 +66,12 @@ class SceneConfig:
     finger_open_m: float = 0.04          # travel of each finger from closed (0) to fully open
     gripper_kp: float = 1000.0           # N/m; squeeze force = kp * handle half-width, clipped by grip_force_n
     grip_force_n: float = 20.0
-    # The circle handle's geom: "cylinder" (flat top, radius = handle_half_width_m) or "capsule"
-    # (the same radius and cylindrical half-height, plus rounded caps of that radius above and
-    # below). Its side, where the pads squeeze it, is the same either way.
-    circle_geom: str = "cylinder"
+    # The circle handle's geom: "capsule" (radius = handle_half_width_m, cylindrical half-height
+    # handle_half_height_m, rounded caps of that radius above and below) or "cylinder" (the same
+    # side, a flat top). Its side, where the pads squeeze it, is the same either way. Capsule
+    # since 2026-12-18 (issue 33, docs/backends/README.md): MJX collides capsule-capsule right
+    # and capsule-cylinder wrong, and native MuJoCo gives the same numbers for both.
+    circle_geom: str = "capsule"
     # The circle's own contact softness (MuJoCo's solref = (timeconst_s, dampratio) and
     # solimp = (dmin, dmax, width_m)). None keeps the handle class's 0.01 1 / 0.95 0.99 0.001,
     # shared by every handle and pad. Set, the circle geom gets priority 1, so its contacts
@@ -95,6 +97,10 @@ class SceneConfig:
     # A scene dict with solver numbers but no preset was written before presets (2026-12-15):
     # it loads as the setting it ran under.
     _preset_before_presets = "legacy-10-iterations"
+    # A scene a run wrote (every one holds solver_iterations) before circle_geom existed ran
+    # with the cylinder circle: it loads as that (envs/config_util.from_dict).
+    _written_marker = "solver_iterations"
+    _values_before_fields = {"circle_geom": "cylinder"}
 
     def __post_init__(self):
         check_range("scene.handle_half_width_m", self.handle_half_width_m, 0.005, 0.035)
