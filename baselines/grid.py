@@ -226,6 +226,9 @@ def rows(spec: GridSpec, out: str) -> List[Dict]:
                    "device": summary["device"], "machine": summary.get("machine", summary["device"]),
                    "backend": summary["backend"],
                    "training_tflops": summary["training_tflops"],
+                   # The budget in both units: brax's gradient updates (the learner FLOP model's
+                   # count) beside the env steps, and their ratio.
+                   "gradient_updates": (summary.get("training_flops_estimate") or {}).get("updates"),
                    "segments": (summary.get("training_plan") or {}).get("segments", 1),
                    "mean_error_deg": error["mean"], "median_error_deg": error["median"],
                    "p95_error_deg": error["p95"], "accuracy_pct": summary["accuracy_pct"],
@@ -233,8 +236,18 @@ def rows(spec: GridSpec, out: str) -> List[Dict]:
                    "eval_envs": spec.eval_envs, "eval_seed": spec.eval_seed}
             for shape, block in summary.get("per_shape", {}).items():
                 row[f"{shape}_mean_error_deg"] = block["final_error_deg"]["mean"]
+            updates = row["gradient_updates"]
+            row["updates_per_env_step"] = updates / row["env_steps"] if updates and row["env_steps"] else None
             table.append(row)
     return table
+
+
+def _updates(group) -> str:
+    """Mean gradient updates per run and the update-to-data ratio, or '-' where not recorded."""
+    updates = group.gradient_updates.dropna()
+    if not len(updates):
+        return "-"
+    return f"{updates.mean():,.0f} ({updates.mean() / group.env_steps.mean():.2g} per env step)"
 
 
 def write_tables(spec: GridSpec, out: str):
@@ -249,14 +262,14 @@ def write_tables(spec: GridSpec, out: str):
              f"{spec.backend}; judged at {spec.eval_iterations:,} iterations on {spec.eval_envs} envs "
              f"(evaluation seed {spec.eval_seed}), tolerance {spec.tolerance_deg:g} deg. Mean final error is "
              "the mean over envs, then over training seeds (min-max across seeds in brackets).", "",
-             "| label | method | reward | seeds | env steps per run | training wall s per run | machine | "
-             "TFLOPs per run | mean final error (deg) | median (deg) | accuracy | converged |",
-             "| --- | --- | --- | ---: | ---: | ---: | --- | ---: | --- | ---: | ---: | ---: |"]
+             "| label | method | reward | seeds | env steps per run | gradient updates per run | training wall s per run | "
+             "machine | TFLOPs per run | mean final error (deg) | median (deg) | accuracy | converged |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: | --- | ---: | --- | ---: | ---: | ---: |"]
     if len(frame):
         for label, group in frame.groupby("label", sort=False):
             lines.append(
                 f"| {label} | {group.method.iloc[0]} | {group.reward.iloc[0]} | {len(group)} | "
-                f"{group.env_steps.mean():,.0f} | {group.training_wall_s.mean():,.0f} | {group.machine.iloc[0]} "
+                f"{group.env_steps.mean():,.0f} | {_updates(group)} | {group.training_wall_s.mean():,.0f} | {group.machine.iloc[0]} "
                 f"({group.backend.iloc[0]}) | {group.training_tflops.mean():.3g} | "
                 f"{group.mean_error_deg.mean():.2f} [{group.mean_error_deg.min():.2f}-{group.mean_error_deg.max():.2f}] | "
                 f"{group.median_error_deg.mean():.2f} | {group.accuracy_pct.mean():.1f}% | "
