@@ -105,3 +105,16 @@ def test_lead_extrapolates_a_moving_handle_and_is_off_by_default():
     np.testing.assert_allclose(axis, [0.0, 0.0, 1.0], atol=1e-6)   # a still axis is not extrapolated
     led_off, _, pos = run(ControlLawConfig())
     np.testing.assert_array_equal(led_off, pos.astype(np.float32))
+
+
+@pytest.mark.parametrize("field", ["held_position_time_s", "held_angle_time_s", "lead_time_s"])
+def test_export_refuses_a_law_with_state_the_numpy_runtime_lacks(field):
+    """deploy.py mirrors the stateless turn law only: exporting a run with a stateful option
+    fails before anything is written, naming the field (instead of a controller that acts
+    differently from the run it came from)."""
+    import types
+    from netaif_jax import export
+    from netaif_jax.config import RunConfig
+    run = RunConfig().replace(**{f"control_law.{field}": 1.0})
+    with pytest.raises(ValueError, match=f"control_law.{field}"):
+        export.controller_artifact(types.SimpleNamespace(run=run), None, None, 0, {})
