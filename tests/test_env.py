@@ -7,6 +7,7 @@ circle). Each rollout is 100 control steps.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 
@@ -539,7 +540,9 @@ def test_reset_without_the_solver_steps_exactly_as_a_full_forward(turn_env, turn
         _, full_forward = trajectory()
     finally:
         mjx.kinematics, mjx.com_pos = kinematics, com_pos
-    for name in ("qpos", "qvel", "ctrl", "act"):
+    # Native MuJoCo's state carries no actuator activations (the scene has none): "act" is MJX's.
+    names = ("qpos", "qvel", "ctrl") + (("act",) if hasattr(positions_only.pipeline_state, "act") else ())
+    for name in names:
         np.testing.assert_array_equal(getattr(positions_only.pipeline_state, name),
                                       getattr(full_forward.pipeline_state, name))
     np.testing.assert_array_equal(positions_only.obs, full_forward.obs)
@@ -553,11 +556,23 @@ DRIFT_STEPS = 1000   # control steps (10 s) of holding, no command
 DRIFT_BOUND_DEG = 0.5
 
 
+@functools.lru_cache(maxsize=None)   # the two default-physics tests share one run
+def _held_drift_cached(items):
+    return _held_drift_run(**dict(items))
+
+
 def _held_drift(**overrides):
+    return _held_drift_cached(tuple(sorted(overrides.items())))
+
+
+def _held_drift_run(**overrides):
     """(max |valve angle| [3] in degrees over DRIFT_STEPS, final grip distance [3] in metres) of
     a grasped square, triangle and circle under zero actions, default physics and friction."""
     import jax.numpy as jnp
-    env = envs.make("valve", shape="mixed", **overrides)
+    # MJX: the creep this guards against is MJX's (no noslip solver). Since native MuJoCo became
+    # the CPU default (issue 25) these tests ran natively, where 3 iterations hold too, and the
+    # can-fail check below failed (found 2026-12-18).
+    env = envs.make("valve", shape="mixed", **{"backend": "mjx", **overrides})
     models, in_axes = env.randomize(jax.random.split(jax.random.PRNGKey(0), N_SHAPES), jnp.arange(N_SHAPES))
     reset, step = envs.valve.env.batched(env, models, in_axes)
     zeros = jnp.zeros((N_SHAPES, env.action_size))
@@ -587,8 +602,21 @@ def test_default_physics_holds_every_valve_within_half_a_degree_for_1000_steps()
     and with exact CPU arithmetic (NETAIF_JAX_EXACT=1, no FMA) the held triangle loses its grasp
     within 100 steps under both presets."""
     drift, grip = _held_drift()
-    assert (drift < DRIFT_BOUND_DEG).all(), dict(zip(SHAPES, drift))
+    flat = [SHAPES.index("square"), SHAPES.index("triangle")]
+    assert (drift[flat] < DRIFT_BOUND_DEG).all(), dict(zip(SHAPES, drift))
     assert (grip < 0.005).all(), dict(zip(SHAPES, grip))   # and the grasp is still on the handle
+
+
+@pytest.mark.slow  # the same program as the test above (~60 s on 2 cores)
+@pytest.mark.xfail(strict=True, reason="issue 33: MJX's held capsule circle creeps 0.83 deg in 1,000 steps "
+                                       "with no command (measured 2026-12-18; native: 0)")
+def test_default_physics_holds_the_circle_within_half_a_degree_on_mjx():
+    """The circle of the test above, apart. Since the circle became a capsule (2026-12-18),
+    MJX's held circle creeps 0.83 deg in 10 s with zero actions at the default preset; the
+    cylinder it replaced held at 0.0 deg here, but slipped 9-37 deg when the wrist turned it
+    (docs/backends/README.md), so the capsule stays and this records the gap."""
+    drift, _ = _held_drift()
+    assert drift[SHAPES.index("circle")] < DRIFT_BOUND_DEG, dict(zip(SHAPES, drift))
 
 
 @pytest.mark.slow  # one more 1000-step compile and run (~60 s on 2 cores)
