@@ -158,7 +158,7 @@ def led_pose(info, law: ControlLawConfig, state: LawState, ctrl_dt_s: float):
     """
     pos, axis = info["observed_handle_pos_m"], info["observed_valve_axis"]
     started = state.steps > 0
-    gain = -jnp.expm1(-ctrl_dt_s / LEAD_RATE_TIME_S)
+    gain = _smoothing_gain(ctrl_dt_s, LEAD_RATE_TIME_S)
     pos_rate = jnp.where(started, state.pos_rate_m_s + gain * ((pos - state.previous_pos_m) / ctrl_dt_s
                                                                - state.pos_rate_m_s), 0.0)
     axis_rate = jnp.where(started, state.axis_rate_per_s + gain * ((axis - state.previous_axis) / ctrl_dt_s
@@ -170,6 +170,11 @@ def led_pose(info, law: ControlLawConfig, state: LawState, ctrl_dt_s: float):
     state = state.replace(steps=state.steps + 1, previous_pos_m=pos, previous_axis=axis,
                           pos_rate_m_s=pos_rate, axis_rate_per_s=axis_rate)
     return led_pos, led_axis, state
+
+
+def _smoothing_gain(ctrl_dt_s: float, time_s) -> jax.Array:
+    """Per-step gain 1 - exp(-dt / tau) of exponential smoothing with time constant tau (s)."""
+    return -jnp.expm1(-ctrl_dt_s / jnp.maximum(time_s, 1e-9))
 
 
 def _wrap(angle_rad: jax.Array) -> jax.Array:
@@ -195,16 +200,17 @@ def held_estimate(info, law: ControlLawConfig, state: LawState, holding, valve_a
     sensor's noise without the lag of filtering the moving pose itself. With
     held_position_time_s = tau > 0, the law aims the grip at grip site + an exponentially
     smoothed offset (time constant tau, starting from 0: a fresh grasp is at the handle), less
-    held_position_deadband_m (an offset inside it is not corrected). With held_angle_time_s = tau > 0, the observed valve angle is replaced by the tool's twist
-    about the valve axis + a smoothed offset (a running mean from the grasp's first step,
-    then exponential with time constant tau). Both off (0, the default): the observed values,
+    held_position_deadband_m (an offset inside it is not corrected). With held_angle_time_s =
+    tau > 0, the observed valve angle is replaced by the tool's twist about the valve axis + a
+    smoothed offset (a running mean from the grasp's first step, then exponential with time
+    constant tau). Both off (0, the default): the observed values,
     the same floats as before. Returns (handle_pos_m [3], valve_angle_rad [], new LawState).
     """
     observed_pos, observed_angle = info["observed_handle_pos_m"], info["observed_valve_angle_rad"]
     steps = jnp.where(holding, state.held_steps + 1, 0)
 
-    def rate(time_s):   # the smoothing gain per step: 1 - exp(-dt / tau)
-        return -jnp.expm1(-ctrl_dt_s / jnp.maximum(time_s, 1e-9))
+    def rate(time_s):
+        return _smoothing_gain(ctrl_dt_s, time_s)
 
     pos_on = holding & (law.held_position_time_s > 0)
     offset = state.handle_offset_m + rate(law.held_position_time_s) * (observed_pos - info["grip_pos_m"]
