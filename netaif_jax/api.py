@@ -54,20 +54,27 @@ def resolve_config(config=None, **overrides):
         with open(config) as f:
             base = RunConfig.from_dict(json.load(f))
     config = base.replace(**overrides) if overrides else base
-    from netaif_jax.config import resolve_backend
-    return resolve_backend(config)   # "auto" -> the physics that runs here, before config.json
+    from netaif_jax.config import resolve_backend, resolve_init
+    # "auto" -> the physics that runs here; a trained start's mode -> its redraws; before config.json
+    return resolve_init(resolve_backend(config))
 
 
 def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None, progress: bool = True,
-        checkpoint_every: int = 0, resume: bool = False, writes: bool = True, **overrides) -> RunResult:
+        checkpoint_every: int = 0, resume: bool = False, writes: bool = True, init_from: Optional[str] = None,
+        **overrides) -> RunResult:
     """Runs NetAIF on a batch of valve envs: config in, results out.
 
     config: RunConfig, dict, JSON path or None (defaults); overrides: dotted RunConfig fields.
+    init_from: start from the trained networks of a run folder or controller file (the same as
+    the override init.path; init.assignment and init.mode say which network each env gets and
+    what Algorithm 1 does then: netaif_jax.trained).
     out: folder for config.json (written first), summary.json, per_env.parquet and, with
     checkpoint_every (iterations, a multiple of the chunk), orbax checkpoints; resume: continue
     from the latest checkpoint in out. writes: False on the non-zero processes of a
     jax.distributed job (every process computes, one writes).
     """
+    if init_from is not None:
+        overrides["init.path"] = init_from
     run_config = resolve_config(config, **overrides)
     if (checkpoint_every or resume) and not out:
         from envs.config_util import fail
@@ -86,6 +93,20 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
     from netaif_jax import metrics, rollout
 
     experiment = rollout.Experiment(run_config)  # validates topology and devices before compiling
+    prepare = None
+    if run_config.init.path:
+        from netaif_jax import trained
+        networks = trained.load(run_config.init.path)
+        trained.check_compatible(networks, run_config)
+        # Init gives env i the shape default_shape_ids(n)[i]; the choice follows it.
+        chosen = trained.assign(networks, np.asarray(experiment.env.default_shape_ids(run_config.envs)),
+                                run_config.init.assignment)
+        # What the start came from goes into config.json (and the checkpoints) before anything runs.
+        run_config = run_config.replace(**{"init.source": trained.chosen_record(networks, chosen)})
+        experiment = rollout.Experiment(run_config, env=experiment.env)
+
+        def prepare(params, carry):
+            return trained.apply(carry, params, experiment.params_in_axes, networks, chosen)
     if out and writes:
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, "config.json"), "w") as f:
@@ -119,10 +140,12 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
                 checkpoint.save(mgr, done, params, carry, run_config, counts)
 
     result = rollout.run_chunks(experiment, jax.random.PRNGKey(run_config.seed), progress=bar,
-                                start=start, on_chunk=on_chunk)
+                                start=start, on_chunk=on_chunk, prepare=prepare)
     bar.close()
 
-    summary = {"config": run_config.to_dict(), "method": "netaif", "backend": experiment.env.backend}
+    from netaif_jax.config import protocol_name
+    summary = {"config": run_config.to_dict(), "method": "netaif", "backend": experiment.env.backend,
+               "protocol": protocol_name(run_config)}
     summary.update(metrics.summarize_by_shape(result, run_config.env.target_deg))
     summary["network"] = experiment.topology.counts()
     summary["flops"] = {

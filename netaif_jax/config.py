@@ -9,7 +9,7 @@ variable test) is a named field here, so a run's summary records exactly what it
 from __future__ import annotations
 
 import dataclasses
-from typing import Tuple
+from typing import Dict, Tuple
 
 from envs.config_util import (check_choice, check_positive_int, check_range, fail, from_dict,
                               from_json, replace, to_dict, to_json)
@@ -19,6 +19,9 @@ SIGNAL_RULES = ("carried", "presynaptic", "postsynaptic")
 WEIGHT_DISTRIBUTIONS = ("uniform", "gaussian", "uniselector")
 OUTPUT_MAPPINGS = ("clip", "tanh", "none")
 ESSENTIAL_TESTS = ("none", "network", "channel")
+REDRAWS = ("on", "essential", "off")
+INIT_ASSIGNMENTS = ("own_index", "best_per_shape", "best")
+INIT_MODES = ("frozen", "adaptive", "online")
 
 
 class _Config:
@@ -114,6 +117,11 @@ class NetworkConfig(_Config):
     essential_smoothing: float = 0.0
     essential_noise_margin: float = 0.0
     essential_noise_window: int = 50
+    # Which of Algorithm 1's redraws run: "on" (the threshold rule and the essential test, the
+    # online learner), "essential" (the essential-variable test alone) or "off" (none: the
+    # weights stay as they start, a frozen network). A trained start (RunConfig.init) sets it
+    # from its mode; from random weights anything but "on" is a fixed random controller.
+    redraws: str = "on"
 
     def __post_init__(self):
         if not isinstance(self.hidden_widths, tuple) or len(self.hidden_widths) == 0:
@@ -156,6 +164,7 @@ class NetworkConfig(_Config):
         check_range("network.essential_smoothing", self.essential_smoothing, 0.0, 1.0, high_inclusive=False)
         check_range("network.essential_noise_margin", self.essential_noise_margin, 0.0)
         check_positive_int("network.essential_noise_window", self.essential_noise_window)
+        check_choice("network.redraws", self.redraws, REDRAWS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,6 +232,90 @@ class ControlLawConfig(_Config):
         check_range("control_law.max_angle_error_rad", self.max_angle_error_rad, 0.0, 3.2)
 
 
+# The network fields a trained start keeps from its source: they decide what the stored weights
+# mean (wiring, signal scale, command mapping), so a run that starts from them must share them.
+TRAINED_NETWORK_FIELDS = ("hidden_widths", "strides", "feedback", "padded_hidden", "signal_rule",
+                          "weight_distribution", "weight_scale", "uniselector_positions", "output_gain",
+                          "output_mapping", "command_limit", "hidden_clip")
+
+
+@dataclasses.dataclass(frozen=True)
+class InitConfig(_Config):
+    """Where a run's networks start: random weights (path empty, the online learner of the
+    paper's Algorithm 1), or the trained weights of an earlier run (the paper's Section 4: the
+    stored network, deployed "without requiring retraining").
+
+    path: a run folder with checkpoints (`netaif run --checkpoint-every`) or a controller file
+      (`netaif export`). assignment, which stored network each env gets: "own_index" (env i
+      the network of source env i mod the source's envs), "best_per_shape" (every env the
+      lowest-final-error network of its handle shape), "best" (one network for all). A
+      controller file holds one network: every env gets it.
+    mode, what Algorithm 1 does after the start (resolve_init sets network.redraws and the
+      essential test from it): "frozen" (no redraws: a fixed feedback controller), "online"
+      (the rule as configured, as from random weights), "adaptive" (no threshold redraws;
+      the essential-variable test alone, reading a smoothed error and redrawing a channel only
+      when it stays outside its noise band: adaptive_patience failed tests in a row, each
+      adaptive_interval iterations apart, with |error| above max(adaptive_floor,
+      adaptive_noise_margin x its noise sd) and not shrunk by adaptive_shrink).
+    source: what the start came from, filled in when the run loads it (the training run's
+      config, seed, envs and iterations, and the networks chosen): recorded, never read.
+    """
+
+    path: str = ""
+    assignment: str = "own_index"
+    mode: str = "frozen"
+    adaptive_smoothing: float = 0.95
+    adaptive_noise_margin: float = 5.0
+    adaptive_interval: int = 100
+    adaptive_patience: int = 3
+    adaptive_shrink: float = 0.05
+    adaptive_floor: float = 0.01
+    source: Dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.path, str):
+            fail("init.path", self.path, "must be a path (a run folder or a controller file) or empty")
+        check_choice("init.assignment", self.assignment, INIT_ASSIGNMENTS)
+        check_choice("init.mode", self.mode, INIT_MODES)
+        check_range("init.adaptive_smoothing", self.adaptive_smoothing, 0.0, 1.0, high_inclusive=False)
+        check_range("init.adaptive_noise_margin", self.adaptive_noise_margin, 0.0)
+        check_positive_int("init.adaptive_interval", self.adaptive_interval)
+        check_positive_int("init.adaptive_patience", self.adaptive_patience)
+        check_range("init.adaptive_shrink", self.adaptive_shrink, -1.0, 1.0)
+        check_range("init.adaptive_floor", self.adaptive_floor, 0.0)
+        if not isinstance(self.source, dict):
+            fail("init.source", self.source, "must be a mapping (filled in by the run)")
+
+
+def resolve_init(run: "RunConfig") -> "RunConfig":
+    """`run` with the network fields its trained start's mode decides (no-op from random weights):
+    frozen -> network.redraws "off"; adaptive -> "essential" with the init.adaptive_* test (and the
+    growth bound off: one noisy iteration must never redraw a trained network); online -> as
+    configured. Idempotent, so a config.json it wrote resolves to itself."""
+    init = run.init
+    if not init.path or init.mode == "online":
+        return run
+    if init.mode == "frozen":
+        return run if run.network.redraws == "off" else run.replace(**{"network.redraws": "off"})
+    changes = {"network.redraws": "essential", "network.essential_test": "channel",
+               "network.essential_smoothing": init.adaptive_smoothing,
+               "network.essential_noise_margin": init.adaptive_noise_margin,
+               "network.essential_interval": init.adaptive_interval,
+               "network.essential_patience": init.adaptive_patience,
+               "network.essential_shrink": init.adaptive_shrink,
+               "network.essential_floor": init.adaptive_floor,
+               "network.essential_growth": 0.0, "network.essential_shrink_max": 0.0}
+    if all(getattr(run.network, k.split(".", 1)[1]) == v for k, v in changes.items()):
+        return run
+    return run.replace(**changes)
+
+
+def protocol_name(run: "RunConfig") -> str:
+    """The protocol a run follows, in words a table can carry: "online" (random weights, the
+    paper's Algorithm 1 from scratch) or "trained (frozen|adaptive|online)"."""
+    return f"trained ({run.init.mode})" if run.init.path else "online"
+
+
 @dataclasses.dataclass(frozen=True)
 class RunConfig(_Config):
     """One NetAIF experiment: env, network, control law, batch and budget."""
@@ -241,9 +334,11 @@ class RunConfig(_Config):
     chunk: int = 100                  # iterations per compiled call (progress bar granularity)
     trace_every: int = 20             # keep every n-th iteration of the error trace (0: none)
     devices: int = 0                  # shard envs over this many local devices (0: all there are)
+    init: InitConfig = dataclasses.field(default_factory=InitConfig)   # random or trained weights
 
     def __post_init__(self):
-        for name, cls in (("env", ValveConfig), ("network", NetworkConfig), ("control_law", ControlLawConfig)):
+        for name, cls in (("env", ValveConfig), ("network", NetworkConfig), ("control_law", ControlLawConfig),
+                          ("init", InitConfig)):
             if not isinstance(getattr(self, name), cls):
                 fail(name, getattr(self, name), f"must be a {cls.__name__}")
         check_positive_int("envs", self.envs)

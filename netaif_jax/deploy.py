@@ -130,6 +130,12 @@ class Network:
         self.signal_rule, self.distribution = o["signal_rule"], o["weight_distribution"]
         self.output_mapping, self.essential_test = o["output_mapping"], o["essential_test"]
         self.uniselector_positions = int(o["uniselector_positions"])
+        # network.redraws (files before the option: "on"): "essential" drops the threshold rule,
+        # "off" every redraw (a frozen network, the trained protocol's default).
+        self.redraws = o.get("redraws", "on")
+        if self.redraws not in ("on", "essential", "off"):
+            raise ArtifactError(f"options.redraws = {self.redraws!r} is not one this runtime knows "
+                                "('on', 'essential', 'off')")
         f32 = np.float32
         self.threshold, self.weight_scale = f32(o["threshold"]), f32(o["weight_scale"])
         self.output_gain, self.hidden_clip = f32(o["output_gain"]), f32(o["hidden_clip"])
@@ -249,10 +255,12 @@ class Network:
         else:
             signal = np.abs(np.concatenate((hidden_prev, self.output)))[self.dst]
         reset = np.greater(signal, self.threshold, out=self._reset)
-        if self.test_interval:
+        if self.redraws != "on":
+            reset[:] = False
+        elif self.test_interval:
             reset &= self.refractory == 0
         tested, margin = self._essential_noise(inputs)
-        if self.essential_test != "none":
+        if self.essential_test != "none" and self.redraws != "off":
             due = self.iteration > 0 and self.iteration % self.essential_interval == 0
             if due or self.essential_growth > 0:  # the growth bound is tested every iteration
                 reset |= self._essential(tested, due, margin)

@@ -27,11 +27,12 @@ class Choices(NamedTuple):
     output_mapping: str
     essential_test: str
     uniselector_positions: int
+    redraws: str = "on"           # NetworkConfig.redraws: which of Algorithm 1's redraws run
 
     @classmethod
     def of(cls, config: NetworkConfig) -> "Choices":
         return cls(config.signal_rule, config.weight_distribution, config.output_mapping,
-                   config.essential_test, config.uniselector_positions)
+                   config.essential_test, config.uniselector_positions, config.redraws)
 
 
 @struct.dataclass
@@ -302,7 +303,12 @@ def step(params: NetworkParams, state: NetworkState, prediction_error: jax.Array
     """One iteration of Algorithm 1. prediction_error: [I]. Returns (new state, motor command [O]).
 
     = apply(params, state, prediction_error, draw_candidates(params, state, choices), choices).
+    With redraws "off" nothing is drawn: a frozen network spends nothing on candidates.
     """
+    if choices.redraws == "off":
+        unused = Candidates(state.w_ih, state.w_hh, state.w_ho, state.position_ih, state.position_hh,
+                            state.position_ho)
+        return apply(params, state, prediction_error, unused, choices)
     return apply(params, state, prediction_error, draw_candidates(params, state, choices), choices)
 
 
@@ -316,6 +322,8 @@ def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Arra
     Lines 10-13: hidden = inputs @ W_ih + hidden_prev @ W_hh.
     Lines 14-16: outputs = hidden @ W_ho become the motor commands (scaled, and bounded by
     command_limit).
+    choices.redraws: "on" both redraw rules; "essential" the essential-variable test alone
+    (no weight is redrawn for its signal crossing the threshold); "off" none (a frozen network).
     """
     inputs = prediction_error
     signals = associated_signals(state, inputs, choices)
@@ -332,7 +340,12 @@ def apply(params: NetworkParams, state: NetworkState, prediction_error: jax.Arra
     resets = jnp.zeros((), jnp.int32)
     for mask, w, pos, ref, signal, forced, candidate, candidate_pos in zip(
             masks, weights, positions, refractory, signals, essential, values, value_positions):
-        reset = (mask > 0) & (((signal > params.threshold) & (ref == 0)) | forced)
+        if choices.redraws == "off":
+            reset = jnp.zeros(mask.shape, bool)
+        elif choices.redraws == "essential":
+            reset = (mask > 0) & forced
+        else:
+            reset = (mask > 0) & (((signal > params.threshold) & (ref == 0)) | forced)
         new_w.append(jnp.where(reset, candidate * mask, w))
         new_pos.append(jnp.where(reset, candidate_pos, pos))
         new_ref.append(jnp.where(reset, params.test_interval, jnp.maximum(ref - 1, 0)))

@@ -25,7 +25,8 @@ from flax import struct
 
 import envs
 from netaif_jax import control_laws, metrics, network, topology
-from netaif_jax.config import RunConfig, n_channels, resolve_backend, validate_devices, validate_topology
+from netaif_jax.config import (RunConfig, n_channels, resolve_backend, resolve_init, validate_devices,
+                               validate_topology)
 
 
 @struct.dataclass
@@ -86,6 +87,7 @@ class Experiment:
         devices: the devices to split the envs over (default: the first run.devices of the
         job's devices, all of them for 0; a sweep passes its process's local ones)."""
         run = resolve_backend(run)  # env.backend "auto" -> what runs: checkpoints and summaries say so
+        run = resolve_init(run)     # a trained start's mode -> network.redraws (config.json says so)
         self.run = run
         self.env = env if env is not None else envs.make("valve", run.env)
         channels = n_channels()
@@ -271,18 +273,21 @@ def outcome_arrays(carry: Carry, final_error_deg: np.ndarray, converged: np.ndar
 
 
 def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] = None,
-               start: Optional[tuple] = None, on_chunk=None):
+               start: Optional[tuple] = None, on_chunk=None, prepare: Optional[Callable] = None):
     """Drives a run chunk by chunk on compiled programs. Returns a dict of numpy results.
 
     progress: a tqdm-like object (update(n), set_postfix) or None. start: (params, carry,
     done_iterations) to continue from (checkpoint resume). on_chunk(params, carry, done) is
-    called after every chunk (checkpointing).
+    called after every chunk (checkpointing). prepare(params, carry) -> (params, carry) edits
+    a fresh start before the first chunk (trained.apply: a trained start's weights).
     """
     run = experiment.run
     init_fn, advance_fn, compile_s = experiment.compile(key)
     chunk = min(run.chunk, run.iterations)  # RunConfig checked that it divides iterations
     if start is None:
         params, carry = init_fn(key)
+        if prepare is not None:
+            params, carry = prepare(params, carry)
         done = 0
     else:
         params, carry, done = start

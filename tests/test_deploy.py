@@ -158,6 +158,48 @@ def test_numpy_network_matches_jax_with_the_essential_noise_options_on(pipeline,
     np.testing.assert_allclose(net.smoothed, np.asarray(final_state.essential_smoothed), rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.parametrize("redraws", ["off", "essential"])
+def test_numpy_network_honours_the_trained_protocols_redraws(pipeline, redraws):
+    """network.redraws "off" (frozen) and "essential" (adaptive) in the NumPy runtime: the same
+    commands and redraw counts as JAX on a large, growing error that would redraw under "on"."""
+    experiment = pipeline["experiment"]
+    index = deploy.read_artifact(pipeline["artifact"])[0]["source"]["env_index"]
+    params, state = export.one_network(experiment, pipeline["params"], pipeline["carry"], index)
+    choices = experiment.choices._replace(redraws=redraws)
+    controller = deploy.Controller.load(pipeline["artifact"])
+    net = controller.network
+    net.redraws = redraws
+    rng = np.random.default_rng(11)
+    errors = (np.linspace(0.0, 3.0, 120)[:, None] * (1 + 0.1 * rng.standard_normal((120, net.n_inputs)))
+              ).astype(np.float32)
+
+    def body(s, e):
+        candidates = network.draw_candidates(params, s, choices)
+        s, command = network.apply(params, s, e, candidates, choices)
+        return s, (candidates, command)
+
+    final_state, (candidates, commands) = jax.jit(lambda s, e: jax.lax.scan(body, s, e))(state, jnp.asarray(errors))
+    _, _, blocks = export.edges(experiment.topology)
+    controller.reset(from_export=True)
+    resets = 0
+    for t in range(len(errors)):
+        values = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[:3]))
+        positions = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[3:]))
+        command = controller.step_error(errors[t], (values, positions))
+        resets += net.resets_last
+        np.testing.assert_allclose(command, np.asarray(commands[t]), rtol=1e-5, atol=1e-6)
+    assert resets == int(final_state.resets_total - state.resets_total)
+    # frozen: never; essential: only the essential test's (it fires on this growing error).
+    assert (resets == 0) if redraws == "off" else resets > 0
+    if redraws == "essential":   # the threshold rule alone redraws under "on", never under "essential"
+        def total(choice):
+            one = experiment.choices._replace(redraws=choice, essential_test="none")
+            end, _ = jax.jit(lambda s, e: jax.lax.scan(lambda s, e: network.step(params, s, e, one), s, e))(
+                state, jnp.asarray(errors))
+            return int(end.resets_total - state.resets_total)
+        assert total("on") > 0 and total("essential") == 0
+
+
 def test_numpy_control_law_matches_jax_turn_error(pipeline):
     """deploy.TurnLaw (own forward kinematics) against control_laws.turn_error on MJX states."""
     experiment = pipeline["experiment"]

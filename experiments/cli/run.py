@@ -20,7 +20,8 @@ def run_config_from_args(args):
     changes = {}
     for flag, field in (("backend", "env.backend"), ("task", "env.task"), ("case", "env.case"), ("deviation", "env.deviation"),
                         ("target_deg", "env.target_deg"), ("envs", "envs"), ("iterations", "iterations"),
-                        ("seed", "seed"), ("chunk", "chunk"), ("devices", "devices")):
+                        ("seed", "seed"), ("chunk", "chunk"), ("devices", "devices"), ("init_from", "init.path"),
+                        ("init_assignment", "init.assignment"), ("init_mode", "init.mode")):
         value = getattr(args, flag)
         if value is not None:
             changes[field] = value
@@ -60,8 +61,9 @@ def cmd_run(args) -> int:
         process_id, _ = runtime.initialize_distributed()
     from netaif_jax import rollout
     experiment = rollout.Experiment(run)  # validates topology and devices before the banner
+    from netaif_jax.config import protocol_name
     print(f"netaif run: {run.envs} envs x {run.iterations} iterations, shape={run.env.shape}, "
-          f"task={run.env.task}, case={run.env.case}, {experiment.n_devices} device(s)"
+          f"task={run.env.task}, case={run.env.case}, protocol={protocol_name(run)}, {experiment.n_devices} device(s)"
           f"{' (exact CPU mode)' if runtime.is_exact() else ''} (compiling...)", file=sys.stderr)
     # Under jax.distributed every process computes and process 0 writes.
     result = api.run(run, out=args.out, progress=not args.quiet, checkpoint_every=args.checkpoint_every or 0,
@@ -99,6 +101,14 @@ def add_commands(sub) -> None:
     run.add_argument("--distributed", action="store_true",
                      help="join a jax.distributed job (JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, "
                           "JAX_PROCESS_ID, or Slurm); process 0 writes the outputs. See docs/distributed.md")
+    run.add_argument("--init-from", dest="init_from", default=None, metavar="PATH",
+                     help="start from trained networks: a run folder with checkpoints (--checkpoint-every) "
+                          "or a controller file (netaif export); default: random weights")
+    run.add_argument("--init-assignment", dest="init_assignment", default=None,
+                     help="which trained network each env gets: own_index (default), best_per_shape, best")
+    run.add_argument("--init-mode", dest="init_mode", default=None,
+                     help="what Algorithm 1 does to a trained start: frozen (default: no redraws), "
+                          "adaptive (the noise-aware essential test alone), online (the rule as configured)")
     run.add_argument("--out", default="runs/latest")
     run.add_argument("--json", action="store_true")
     run.add_argument("--quiet", action="store_true", help="no progress bar")

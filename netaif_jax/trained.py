@@ -1,0 +1,188 @@
+"""The trained-controller protocol: start a run's networks from the weights of an earlier run.
+
+The paper's Section 4 deploys the trained network's stored weights "without requiring
+retraining"; its Experiment 3 tests that network under valve motion and sensor noise.
+`load(path)` reads the trained networks of a run folder's orbax checkpoint or of a controller
+file (`netaif export`); `assign` picks each env's network (RunConfig.init.assignment); `apply`
+puts those weights into a freshly initialised Carry, so everything else of the run (valves,
+models, noise, clocks, signals) is the new run's own. What Algorithm 1 does afterwards is
+RunConfig.init.mode, resolved into network.redraws by config.resolve_init.
+Nothing here changes a run from random weights: RunConfig.init.path empty means no start.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Dict, Optional
+
+import numpy as np
+
+from envs.config_util import ConfigError, fail
+from envs.valve.config import SHAPES
+from netaif_jax.config import TRAINED_NETWORK_FIELDS, RunConfig
+
+
+@dataclasses.dataclass
+class TrainedNetworks:
+    """N stored networks, as numpy arrays with a leading axis N.
+
+    w_ih [N, I, H], w_hh [N, H, H], w_ho [N, H, O]; position_* the same shapes (int32,
+    uniselector positions); uniselector_table [N, U]; final_error_deg [N] |valve error| at the
+    end of training (inf where unknown); shape_ids [N] int32 handle shape (-1: any).
+    config: the training run's RunConfig; source: what is recorded in init.source.
+    """
+
+    w_ih: np.ndarray
+    w_hh: np.ndarray
+    w_ho: np.ndarray
+    position_ih: np.ndarray
+    position_hh: np.ndarray
+    position_ho: np.ndarray
+    uniselector_table: np.ndarray
+    final_error_deg: np.ndarray
+    shape_ids: np.ndarray
+    config: RunConfig
+    source: Dict
+
+    @property
+    def count(self) -> int:
+        return int(self.final_error_deg.shape[0])
+
+
+def _checkpoint_dir(path: str) -> Optional[str]:
+    for candidate in (os.path.join(path, "checkpoints"), path):
+        if os.path.isdir(candidate):
+            return candidate
+    return None
+
+
+def load(path: str, step: Optional[int] = None) -> TrainedNetworks:
+    """The trained networks stored at `path`: a run folder (or its checkpoints/ folder) or a
+    controller file. Fails with a clear error on anything else."""
+    if not path:
+        fail("init.path", path, "is empty: there is no trained start to load")
+    if os.path.isfile(path):
+        return _from_controller(path)
+    directory = _checkpoint_dir(path)
+    if directory is None:
+        fail("init.path", path, "must be a run folder with checkpoints (netaif run --checkpoint-every) "
+             "or a controller file (netaif export); nothing is there")
+    return _from_checkpoint(directory, step)
+
+
+def _from_checkpoint(directory: str, step: Optional[int]) -> TrainedNetworks:
+    import jax
+    from netaif_jax import checkpoint, rollout
+    if checkpoint.latest_step(directory) is None:
+        fail("init.path", directory, "holds no checkpoint: train with netaif run --checkpoint-every K")
+    record = checkpoint.read_record(directory, step)
+    config = RunConfig.from_dict(record["config"])
+    experiment = rollout.Experiment(config)
+    params, carry, done, record = checkpoint.restore(directory, experiment, step)
+    state = jax.tree_util.tree_map(np.asarray, carry.net_state)
+    table = np.asarray(params.uniselector_table)
+    final = np.abs(np.asarray(carry.env_state.info["angle_error_deg"]))
+    source = {"kind": "run", "path": os.path.abspath(directory), "iterations_done": int(done),
+              "seed": config.seed, "envs": config.envs, "config": config.to_dict(),
+              "converged": int(np.sum(final <= config.tolerance_deg))}
+    return TrainedNetworks(state.w_ih, state.w_hh, state.w_ho, state.position_ih, state.position_hh,
+                           state.position_ho, table, final, np.asarray(carry.shape_ids, np.int32), config, source)
+
+
+def _from_controller(path: str) -> TrainedNetworks:
+    from netaif_jax import deploy, export, topology
+    from netaif_jax.config import n_channels
+    manifest, tensors = deploy.read_artifact(path)
+    config = RunConfig.from_dict(manifest["source"]["config"])
+    channels = n_channels()
+    topo = topology.build(config.network, channels, channels)
+    _, _, blocks = export.edges(topo)
+    dense = {"ih": np.zeros(topo.input_hidden.shape, np.float32), "hh": np.zeros(topo.hidden_hidden.shape, np.float32),
+             "ho": np.zeros(topo.hidden_output.shape, np.float32)}
+    positions = {name: np.zeros(a.shape, np.int32) for name, a in dense.items()}
+    weights = tensors["weights"].astype(np.float32)
+    stored_positions = tensors["positions"].astype(np.int32)
+    start = 0
+    for name, rows, cols in blocks:
+        stop = start + len(rows)
+        dense[name][rows, cols] = weights[start:stop]
+        if stored_positions.size:
+            positions[name][rows, cols] = stored_positions[start:stop]
+        start = stop
+    table = tensors["uniselector_table"].astype(np.float32)
+    if not table.size:   # stored empty when the distribution is not the uniselector
+        table = np.zeros(config.network.uniselector_positions, np.float32)
+    index = int(manifest["source"].get("env_index", 0))
+    shape_id = SHAPES.index(config.env.shape) if config.env.shape in SHAPES else -1
+    final = float(manifest["source"].get("final_error_deg", np.inf))
+    source = {"kind": "controller", "path": os.path.abspath(path), "env_index": index,
+              "iterations_done": int(manifest["source"].get("iterations_done", manifest.get("exported_iteration", 0))),
+              "seed": config.seed, "envs": config.envs, "config": config.to_dict()}
+    one = lambda a: a[None]  # noqa: E731
+    return TrainedNetworks(one(dense["ih"]), one(dense["hh"]), one(dense["ho"]), one(positions["ih"]),
+                           one(positions["hh"]), one(positions["ho"]), one(table), np.asarray([final], np.float32),
+                           np.asarray([shape_id], np.int32), config, source)
+
+
+def check_compatible(trained: TrainedNetworks, run: RunConfig) -> None:
+    """The run must read the stored weights as the training run did: same wiring and scales."""
+    for name in TRAINED_NETWORK_FIELDS:
+        theirs, ours = getattr(trained.config.network, name), getattr(run.network, name)
+        if theirs != ours:
+            fail(f"network.{name}", ours, f"must equal the trained networks' {theirs!r} (init.path "
+                 f"{trained.source['path']!r}): stored weights mean something else under another value")
+
+
+def assign(trained: TrainedNetworks, shape_ids: np.ndarray, assignment: str) -> np.ndarray:
+    """Index [B] of the stored network each env gets, for the envs' handle shapes [B].
+
+    own_index: env i the network i mod N; best_per_shape: every env the lowest-final-error
+    network of its shape (ties: the lowest index); best: the lowest-final-error network.
+    A controller file (N = 1) gives its one network to every env."""
+    shape_ids = np.asarray(shape_ids)
+    n = trained.count
+    if n == 1:
+        return np.zeros(shape_ids.shape[0], np.int64)
+    if assignment == "own_index":
+        return np.arange(shape_ids.shape[0]) % n
+    if assignment == "best":
+        return np.full(shape_ids.shape[0], int(np.argmin(trained.final_error_deg)))
+    if assignment != "best_per_shape":
+        fail("init.assignment", assignment, "allowed values are 'own_index', 'best_per_shape', 'best'")
+    chosen = np.empty(shape_ids.shape[0], np.int64)
+    for shape in np.unique(shape_ids):
+        candidates = np.nonzero(trained.shape_ids == shape)[0]
+        if candidates.size == 0:
+            raise ConfigError(f"config field 'init.assignment' = 'best_per_shape' is not allowed: the trained "
+                              f"networks hold no {SHAPES[int(shape)]} handle; train on it (env.shape) or use 'best'")
+        chosen[shape_ids == shape] = candidates[np.argmin(trained.final_error_deg[candidates])]
+    return chosen
+
+
+def chosen_record(trained: TrainedNetworks, chosen: np.ndarray) -> Dict:
+    """init.source: the training run's record plus which networks were used (a short summary)."""
+    unique = np.unique(chosen)
+    record = dict(trained.source)
+    record["networks_used"] = int(unique.size)
+    record["networks_used_indices"] = [int(i) for i in unique[:64]]
+    finite = trained.final_error_deg[unique]
+    finite = finite[np.isfinite(finite)]
+    record["used_final_error_deg_max"] = float(finite.max()) if finite.size else None
+    return record
+
+
+def apply(carry, params, params_in_axes, trained: TrainedNetworks, chosen: np.ndarray):
+    """(params, carry) with every env's weights, uniselector positions and table replaced by its
+    chosen network's [B]. Signals, clocks, keys and the essential test's memory stay the fresh
+    ones: a deployed network starts its episode as a trained network on a new valve."""
+    import jax.numpy as jnp
+    take = lambda a, like: jnp.asarray(a[chosen], like.dtype)  # noqa: E731
+    net = carry.net_state
+    net = net.replace(w_ih=take(trained.w_ih, net.w_ih), w_hh=take(trained.w_hh, net.w_hh),
+                      w_ho=take(trained.w_ho, net.w_ho), position_ih=take(trained.position_ih, net.position_ih),
+                      position_hh=take(trained.position_hh, net.position_hh),
+                      position_ho=take(trained.position_ho, net.position_ho))
+    if params_in_axes.uniselector_table == 0:
+        params = params.replace(uniselector_table=take(trained.uniselector_table, params.uniselector_table))
+    return params, carry.replace(net_state=net)

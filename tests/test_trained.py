@@ -1,0 +1,120 @@
+"""The trained-controller protocol (RunConfig.init): a run that starts from stored networks.
+
+One tiny real training run (2 square valves, 100 iterations, checkpointed by `netaif run`) and
+its exported controller file are the sources; the deployed runs are real runs of 3 fresh
+valves on native MuJoCo through the same API and CLI a user calls.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from envs.config_util import ConfigError
+from experiments.cli import main as cli
+from netaif_jax import api, trained
+from netaif_jax.config import InitConfig, RunConfig, resolve_init
+
+TRAIN_ARGS = ["run", "--shape", "square", "--envs", "2", "--iterations", "100", "--chunk", "50", "--seed", "100003",
+              "--quiet", "--json", "--checkpoint-every", "100"]
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory):
+    out = tmp_path_factory.mktemp("trained")
+    run_dir = str(out / "train")
+    assert cli.main(TRAIN_ARGS + ["--out", run_dir]) == 0
+    artifact = str(out / "controller.netaif")
+    assert cli.main(["export", run_dir, "--out", artifact, "--json"]) == 0
+    return {"run_dir": run_dir, "artifact": artifact, "out": out, "networks": trained.load(run_dir)}
+
+
+def _deploy(source, mode: str, path=None, **overrides):
+    return api.run(None, init_from=path or source["run_dir"], progress=False, **{
+        "env.shape": "square", "envs": 3, "iterations": 100, "chunk": 50, "seed": 7, "init.mode": mode, **overrides})
+
+
+def test_frozen_start_runs_the_stored_weights_and_never_redraws(source):
+    networks = source["networks"]
+    result = _deploy(source, "frozen")
+    net = result.arrays  # numpy per-env arrays
+    assert result.config.network.redraws == "off"
+    assert result.summary["protocol"] == "trained (frozen)"
+    assert np.all(net["resets_total"] == 0)
+    # env i keeps network i mod 2, bit for bit (nothing redrew it)
+    # (the final carry is not in arrays; rerun through the library to read it)
+    from netaif_jax import rollout
+    import jax
+    experiment = rollout.Experiment(result.config)
+    chosen = trained.assign(networks, np.zeros(3, np.int32), "own_index")
+    assert list(chosen) == [0, 1, 0]
+    out = rollout.run_chunks(experiment, jax.random.PRNGKey(7), prepare=lambda p, c: trained.apply(
+        c, p, experiment.params_in_axes, networks, chosen))
+    np.testing.assert_array_equal(np.asarray(out["carry"].net_state.w_ih), networks.w_ih[chosen])
+    np.testing.assert_array_equal(np.asarray(out["carry"].net_state.w_ho), networks.w_ho[chosen])
+    np.testing.assert_array_equal(out["final_error_deg"], result.arrays["final_error_deg"])
+
+
+def test_the_start_is_recorded_in_config_json_and_resolves_to_itself(source, tmp_path):
+    out = str(tmp_path / "deployed")
+    assert cli.main(["run", "--shape", "square", "--envs", "3", "--iterations", "100", "--chunk", "50", "--seed", "7",
+                     "--quiet", "--json", "--init-from", source["run_dir"], "--init-assignment", "best",
+                     "--out", out]) == 0
+    with open(os.path.join(out, "config.json")) as f:
+        written = RunConfig.from_dict(json.load(f))
+    assert written.init.mode == "frozen" and written.network.redraws == "off"
+    record = written.init.source
+    assert record["kind"] == "run" and record["seed"] == 100003 and record["envs"] == 2
+    assert record["iterations_done"] == 100 and record["config"]["seed"] == 100003
+    assert record["networks_used"] == 1
+    assert resolve_init(written) == written
+
+
+def test_a_controller_file_start_equals_the_network_it_was_exported_from(source):
+    file_networks = trained.load(source["artifact"])
+    run_networks = source["networks"]
+    index = file_networks.source["env_index"]
+    assert file_networks.count == 1 and file_networks.source["kind"] == "controller"
+    np.testing.assert_array_equal(file_networks.w_ih[0], run_networks.w_ih[index])
+    np.testing.assert_array_equal(file_networks.w_ho[0], run_networks.w_ho[index])
+    from_file = _deploy(source, "frozen", path=source["artifact"])
+    from_run = _deploy(source, "frozen", **{"init.assignment": "best"})
+    assert index == int(np.argmin(run_networks.final_error_deg))
+    np.testing.assert_array_equal(from_file.arrays["final_error_deg"], from_run.arrays["final_error_deg"])
+
+
+def test_online_mode_redraws_as_the_rule_says_and_adaptive_sets_its_test(source):
+    online = _deploy(source, "online")
+    assert online.config.network == RunConfig().network   # the rule as configured
+    adaptive = resolve_init(RunConfig().replace(**{"init.path": "x", "init.mode": "adaptive"}))
+    net, init = adaptive.network, adaptive.init
+    assert net.redraws == "essential" and net.essential_growth == 0.0
+    assert (net.essential_interval, net.essential_patience, net.essential_smoothing) == (
+        init.adaptive_interval, init.adaptive_patience, init.adaptive_smoothing)
+
+
+def test_assignments_pick_by_index_shape_and_error():
+    networks = trained.TrainedNetworks(*(np.zeros((4, 1)) for _ in range(7)),
+                                       final_error_deg=np.asarray([0.3, 0.1, 0.2, 0.05]),
+                                       shape_ids=np.asarray([0, 1, 0, 1], np.int32), config=RunConfig(), source={})
+    shapes = np.asarray([0, 1, 0, 1, 0, 1])
+    assert list(trained.assign(networks, shapes, "own_index")) == [0, 1, 2, 3, 0, 1]
+    assert list(trained.assign(networks, shapes, "best_per_shape")) == [2, 3, 2, 3, 2, 3]
+    assert list(trained.assign(networks, shapes, "best")) == [3] * 6
+    with pytest.raises(ConfigError, match="no circle handle"):
+        trained.assign(networks, np.asarray([2]), "best_per_shape")
+
+
+def test_bad_trained_starts_fail_before_compiling_and_name_the_field(source, tmp_path):
+    with pytest.raises(ConfigError, match="init.mode"):
+        InitConfig(mode="thawed")
+    with pytest.raises(ConfigError, match="init.assignment"):
+        InitConfig(assignment="random")
+    with pytest.raises(ConfigError, match="init.path"):
+        trained.load(str(tmp_path / "nothing-here"))
+    with pytest.raises(ConfigError, match="network.hidden_widths"):
+        trained.check_compatible(source["networks"], RunConfig().replace(**{"network.hidden_widths": (21,),
+                                                                          "network.strides": (7,)}))
