@@ -137,27 +137,41 @@ def check_compatible(trained: TrainedNetworks, run: RunConfig) -> None:
 def assign(trained: TrainedNetworks, shape_ids: np.ndarray, assignment: str) -> np.ndarray:
     """Index [B] of the stored network each env gets, for the envs' handle shapes [B].
 
-    own_index: env i the network i mod N; best_per_shape: every env the lowest-final-error
-    network of its shape (ties: the lowest index); best: the lowest-final-error network.
-    A controller file (N = 1) gives its one network to every env."""
+    own_index: the k-th env of a shape gets the (k mod N_shape)-th stored network of that shape
+    (a run laid out as its source, env i gets network i; networks of any shape, -1, serve every
+    shape); best_per_shape: every env the lowest-final-error network of its shape (ties: the
+    lowest index); best: the lowest-final-error network. A controller file (N = 1) gives its
+    one network to every env."""
     shape_ids = np.asarray(shape_ids)
     n = trained.count
     if n == 1:
         return np.zeros(shape_ids.shape[0], np.int64)
     if assignment == "own_index":
-        return np.arange(shape_ids.shape[0]) % n
+        chosen = np.empty(shape_ids.shape[0], np.int64)
+        for shape in np.unique(shape_ids):
+            candidates = _of_shape(trained, int(shape))
+            mine = np.nonzero(shape_ids == shape)[0]
+            chosen[mine] = candidates[np.arange(mine.size) % candidates.size]
+        return chosen
     if assignment == "best":
         return np.full(shape_ids.shape[0], int(np.argmin(trained.final_error_deg)))
     if assignment != "best_per_shape":
         fail("init.assignment", assignment, "allowed values are 'own_index', 'best_per_shape', 'best'")
     chosen = np.empty(shape_ids.shape[0], np.int64)
     for shape in np.unique(shape_ids):
-        candidates = np.nonzero(trained.shape_ids == shape)[0]
-        if candidates.size == 0:
-            raise ConfigError(f"config field 'init.assignment' = 'best_per_shape' is not allowed: the trained "
-                              f"networks hold no {SHAPES[int(shape)]} handle; train on it (env.shape) or use 'best'")
+        candidates = _of_shape(trained, int(shape))
         chosen[shape_ids == shape] = candidates[np.argmin(trained.final_error_deg[candidates])]
     return chosen
+
+
+def _of_shape(trained: TrainedNetworks, shape: int) -> np.ndarray:
+    """Indices of the stored networks trained on handle `shape` (or on any, -1)."""
+    candidates = np.nonzero((trained.shape_ids == shape) | (trained.shape_ids < 0))[0]
+    if candidates.size == 0:
+        raise ConfigError(f"config field 'init.path' = {trained.source.get('path')!r} is not allowed: its trained "
+                          f"networks hold no {SHAPES[shape]} handle; train on it (env.shape) or use "
+                          "init.assignment 'best'")
+    return candidates
 
 
 def chosen_record(trained: TrainedNetworks, chosen: np.ndarray) -> Dict:

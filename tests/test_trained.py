@@ -102,6 +102,7 @@ def test_assignments_pick_by_index_shape_and_error():
                                        shape_ids=np.asarray([0, 1, 0, 1], np.int32), config=RunConfig(), source={})
     shapes = np.asarray([0, 1, 0, 1, 0, 1])
     assert list(trained.assign(networks, shapes, "own_index")) == [0, 1, 2, 3, 0, 1]
+    assert list(trained.assign(networks, np.asarray([1, 1, 1, 0]), "own_index")) == [1, 3, 1, 0]
     assert list(trained.assign(networks, shapes, "best_per_shape")) == [2, 3, 2, 3, 2, 3]
     assert list(trained.assign(networks, shapes, "best")) == [3] * 6
     with pytest.raises(ConfigError, match="no circle handle"):
