@@ -7,6 +7,7 @@ median, p25, p75) beside the final error, accuracy and the physics step time.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Optional
 
@@ -26,11 +27,13 @@ def latency_stats_us(seconds: np.ndarray) -> dict:
 
 
 def env_config(manifest: dict, shape: Optional[str] = None, case: Optional[str] = None,
-               deviation: Optional[float] = None):
-    """The artifact's own env config (from its source RunConfig), with shape/case overrides."""
+               deviation: Optional[float] = None, env_overrides: Optional[dict] = None):
+    """The artifact's own env config (from its source RunConfig), with shape/case overrides and
+    any dotted ValveConfig fields (disturbance.*, filter.*)."""
     from envs.valve.config import ValveConfig
     config = ValveConfig.from_dict(manifest["source"]["config"]["env"])
     changes = {k: v for k, v in (("shape", shape), ("case", case), ("deviation", deviation)) if v is not None}
+    changes.update(env_overrides or {})
     return config.replace(**changes) if changes else config
 
 
@@ -57,11 +60,12 @@ def run_episode(controller: deploy.Controller, env, iterations: int, seed: int, 
 
 def deploy_check(path: str, shape: Optional[str] = None, case: Optional[str] = None,
                  deviation: Optional[float] = None, episodes: int = 1, iterations: int = 2000,
-                 seed: int = 0, tolerance_deg: Optional[float] = None) -> dict:
-    """Runs `episodes` native-MuJoCo episodes of the controller file at `path`; returns a summary."""
+                 seed: int = 0, tolerance_deg: Optional[float] = None, env_overrides: Optional[dict] = None) -> dict:
+    """Runs `episodes` native-MuJoCo episodes of the controller file at `path`; returns a summary.
+    env_overrides: dotted ValveConfig fields (valve motion, sensor noise, filter) of the native env."""
     from envs.valve.native import NativeValve
     controller = deploy.Controller.load(path, seed=seed)
-    config = env_config(controller.manifest, shape, case, deviation)
+    config = env_config(controller.manifest, shape, case, deviation, env_overrides)
     tolerance = tolerance_deg if tolerance_deg is not None else controller.manifest["source"]["config"]["tolerance_deg"]
     env = NativeValve(config)
     runs = [run_episode(controller, env, iterations, seed + k, tolerance) for k in range(episodes)]
@@ -71,7 +75,8 @@ def deploy_check(path: str, shape: Optional[str] = None, case: Optional[str] = N
                                 config.target_deg, np.array([r["failed"] for r in runs]))
     summary.update({
         "artifact": path, "shape": env.config.shape if shape is None else shape, "case": config.case,
-        "deviation": config.deviation, "episodes": episodes, "iterations": iterations, "seed": seed,
+        "deviation": config.deviation, "disturbance": dataclasses.asdict(config.disturbance),
+        "filter": dataclasses.asdict(config.filter), "redraws": controller.network.redraws, "episodes": episodes, "iterations": iterations, "seed": seed,
         "tolerance_deg": tolerance, "simulator": "native MuJoCo (mj_step), NumPy controller",
         "per_episode_final_error_deg": final.tolist(),
         "per_episode_resets": [r["resets_total"] for r in runs],

@@ -377,3 +377,23 @@ def test_sim_to_sim_native_mujoco_reaches_the_mjx_tolerance(pipeline, native_run
 
 def test_native_runner_mirrors_the_env_constants():
     assert native.FINGER_SPEED_M_PER_STEP == FINGER_SPEED_M_PER_STEP
+
+
+def test_sim_to_sim_runs_a_frozen_controller_under_sensor_noise_and_valve_motion(pipeline, tmp_path):
+    """`netaif export --mode frozen` writes a file that never redraws; `deploy-check --env-set`
+    runs it natively under Table 6's sensor noise through the Kalman filter and under a slow
+    valve circle: the grasp holds, the valve turns, and the summary records what ran."""
+    frozen = str(tmp_path / "frozen.netaif")
+    assert cli.main(["export", str(pipeline["out"]), "--mode", "frozen", "--out", frozen, "--json"]) == 0
+    assert deploy.read_artifact(frozen)[0]["options"]["redraws"] == "off"
+    noisy = sim_to_sim.deploy_check(frozen, shape="square", episodes=2, iterations=DEPLOY_ITERATIONS, seed=3,
+                                    env_overrides={"disturbance.orientation_noise_deg": 2.0, "filter.kind": "kalman"})
+    assert noisy["per_episode_resets"] == [0, 0]
+    assert noisy["disturbance"]["orientation_noise_deg"] == 2.0 and noisy["filter"]["kind"] == "kalman"
+    assert noisy["accuracy_pct"] > 98.0, noisy["per_episode_final_error_deg"]
+    moving = sim_to_sim.deploy_check(frozen, shape="square", episodes=1, iterations=DEPLOY_ITERATIONS, seed=3,
+                                     env_overrides={"disturbance.location_circle_amplitude_m": 0.01})
+    still = sim_to_sim.deploy_check(frozen, shape="square", episodes=1, iterations=DEPLOY_ITERATIONS, seed=3)
+    # The valve moved (the grip followed it: not a copy of the still episode) and was still turned.
+    assert moving["per_episode_final_error_deg"] != still["per_episode_final_error_deg"]
+    assert moving["accuracy_pct"] > 90.0, moving["per_episode_final_error_deg"]

@@ -128,3 +128,42 @@ def test_env_filtered_angle_tracks_the_true_angle_better_than_the_raw_one():
     assert observed_rms[0] == pytest.approx(raw_rms[0])          # stages off: raw observation
     assert observed_rms[1] < raw_rms[1] / 2, (observed_rms, raw_rms)   # Kalman
     assert observed_rms[2] < observed_rms[1], (observed_rms, raw_rms)  # + low-pass: smoother still
+
+
+@pytest.mark.parametrize("kind", ["none", "kalman", "kalman+lowpass"])
+def test_native_runner_mirrors_the_filters_and_the_valve_circle(kind):
+    """envs/valve/native.py's NumPy twin of perturbation.py and filters.py: the same filtered
+    pose on the same measurements, and the same circle motion (no random part), as the JAX
+    functions the env calls."""
+    from envs.valve import native, perturbation
+    config = ValveConfig(filter=FilterConfig(kind=kind)).replace(**{
+        "disturbance.location_circle_amplitude_m": 0.05, "disturbance.orientation_circle_amplitude_deg": 20.0})
+    twin = native.Disturbance(config)
+    rng = np.random.default_rng(3)
+    t = np.arange(60) * DT_S
+    positions = np.stack([0.3 + 0.01 * np.sin(t), 0.02 * t, 0.12 + 0 * t], 1) + 0.005 * rng.standard_normal((60, 3))
+    angles = -0.4 * t + 0.03 * rng.standard_normal(60)
+    axes = np.asarray([0.0, 0.0, 1.0]) + 0.02 * rng.standard_normal((60, 3))
+    state = filters.init(config.filter, jnp.asarray(positions[0], jnp.float32), jnp.float32(angles[0]),
+                         jnp.asarray(axes[0] / np.linalg.norm(axes[0]), jnp.float32))
+    twin.observe(positions[0], angles[0], axes[0])
+    for k in range(1, 60):
+        unit_axis = axes[k] / np.linalg.norm(axes[k])
+        state, (pos, angle, axis) = filters.step(config.filter, state, jnp.asarray(positions[k], jnp.float32),
+                                                 jnp.float32(angles[k]), jnp.asarray(unit_axis, jnp.float32), DT_S)
+        if kind == "none":
+            pos, angle, axis = jnp.asarray(positions[k]), angles[k], jnp.asarray(unit_axis)
+        mine = twin.observe(positions[k], angles[k], axes[k])
+        np.testing.assert_allclose(mine[0], np.asarray(pos), atol=2e-6)
+        np.testing.assert_allclose(mine[1], float(angle), atol=2e-6)
+        np.testing.assert_allclose(mine[2], np.asarray(axis), atol=2e-6)
+    motion = perturbation.init_motion()
+    for k in range(1, 400, 37):
+        time_s = k * DT_S
+        _, offset, tilt = perturbation.step_motion(motion, jax.random.PRNGKey(k), jnp.float32(time_s), DT_S,
+                                                   config.disturbance)
+        twin_offset, twin_tilt = twin.motion(time_s)
+        np.testing.assert_allclose(twin_offset, np.asarray(offset), atol=1e-6)
+        np.testing.assert_allclose(twin_tilt, np.asarray(tilt), atol=1e-6)
+        np.testing.assert_allclose(native.Disturbance.tilt_quat(twin_tilt), np.asarray(perturbation.tilt_quat(tilt)),
+                                   atol=1e-6)

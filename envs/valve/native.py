@@ -4,8 +4,10 @@ exported NumPy controller in sim-to-sim checks (`netaif deploy-check`). Batched 
 physics inside the compiled programs is ValveEnv's `backend="mujoco"` (physics.py), not this.
 
 Everything here mirrors env.py (ValveEnv.reset_with / step_with / _observation) and
-randomization.py (shapes, cases A/B/C) with NumPy and mujoco only: no JAX, no NetAIF.
-Valve motion and sensor noise are not reproduced yet (refused with a clear error).
+randomization.py (shapes, cases A/B/C), perturbation.py (valve motion, sensor noise) and
+filters.py (Kalman, low-pass) with NumPy and mujoco only: no JAX, no NetAIF. Random draws come
+from a NumPy Generator, so a seed gives other valves, walks and noise than JAX's stream does:
+the two paths agree in distribution (a test compares their accuracy), not draw by draw.
 """
 
 from __future__ import annotations
@@ -22,6 +24,95 @@ from envs.valve.randomization import CASE_PROPERTIES, FACTOR_FLOOR, PROPERTIES
 
 ACTION_SIZE = 7
 FINGER_SPEED_M_PER_STEP = 0.002  # = env.FINGER_SPEED_M_PER_STEP (env.py imports jax, so not imported)
+RAMP_S = 2.0                     # = perturbation.RAMP_S (perturbation.py imports jax)
+INITIAL_RATE_VARIANCE = 1.0      # = filters.INITIAL_RATE_VARIANCE
+DEG = np.pi / 180.0
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.linalg.norm(v)), 1e-9)
+
+
+class Disturbance:
+    """perturbation.step_motion / observe and filters.init / step for one env, in NumPy.
+
+    `config` is the env's ValveConfig (its disturbance and filter); every number and formula
+    is the JAX one (float64 here; the JAX path is float32).
+    """
+
+    def __init__(self, config: ValveConfig):
+        self.cfg = config.disturbance
+        self.filter = config.filter
+        self.dt_s = config.scene.ctrl_dt_s
+        f = self.filter
+        self.measurement_sd = np.asarray([f.position_measurement_sd_m] * 3 + [f.orientation_measurement_sd_deg * DEG] * 4)
+        self.accel_sd = np.asarray([f.position_accel_sd_m_s2] * 3 + [f.orientation_accel_sd_deg_s2 * DEG] * 4)
+        self.lowpass_alpha = 1.0 - np.exp(-2.0 * np.pi * f.cutoff_hz * self.dt_s)   # filters.lowpass_alpha
+        self.reset(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.walk_location_m = np.zeros(3)
+        self.walk_tilt_rad = np.zeros(2)
+        self.kalman = None
+
+    def motion(self, time_s: float):
+        """perturbation.step_motion: (location offset m [3], tilt rad [2]) at time_s."""
+        c = self.cfg
+        self.walk_location_m = self.walk_location_m + c.location_walk_speed_m_s * self.dt_s * _unit(
+            self.rng.standard_normal(3))
+        self.walk_tilt_rad = self.walk_tilt_rad + c.orientation_walk_speed_deg_s * DEG * self.dt_s * _unit(
+            self.rng.standard_normal(2))
+        omega = 2.0 * np.pi * c.circle_frequency_hz
+        ramp = min(max(time_s / RAMP_S, 0.0), 1.0)
+        circle = np.asarray([np.cos(omega * time_s) - 1.0, np.sin(omega * time_s)])
+        location = self.walk_location_m + np.concatenate([c.location_circle_amplitude_m * ramp * circle, [0.0]])
+        tilt = self.walk_tilt_rad + c.orientation_circle_amplitude_deg * DEG * ramp * np.asarray(
+            [np.sin(omega * time_s), 1.0 - np.cos(omega * time_s)])
+        return location, tilt
+
+    @staticmethod
+    def tilt_quat(tilt_rad: np.ndarray) -> np.ndarray:
+        """perturbation.tilt_quat: (w, x, y, z) of the rotation by (tilt_x, tilt_y, 0)."""
+        rotvec = np.concatenate([tilt_rad, [0.0]])
+        angle = float(np.linalg.norm(rotvec))
+        axis = rotvec / max(angle, 1e-12)
+        return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+
+    def observe(self, handle_pos_m, valve_angle_rad, valve_axis):
+        """perturbation.observe, then the filter (filters.init on the first call, else step)."""
+        c = self.cfg
+        if c.location_noise_m > 0 or c.orientation_noise_deg > 0:
+            sigma = c.orientation_noise_deg * DEG
+            handle_pos_m = handle_pos_m + c.location_noise_m * self.rng.standard_normal(3)
+            valve_angle_rad = valve_angle_rad + sigma * self.rng.standard_normal()
+            valve_axis = valve_axis + sigma * self.rng.standard_normal(3)
+        z = np.concatenate([handle_pos_m, [valve_angle_rad], _unit(valve_axis)])
+        if self.filter.kind == "none":
+            return z[:3], float(z[3]), _unit(z[4:])
+        if self.kalman is None:   # filters.init: the first observation, zero rate
+            cov = np.zeros((7, 2, 2))
+            cov[:, 0, 0] = self.measurement_sd ** 2
+            cov[:, 1, 1] = INITIAL_RATE_VARIANCE
+            self.kalman = [z.copy(), np.zeros(7), cov]
+            self.lowpass = z.copy()
+            return z[:3], float(z[3]), _unit(z[4:])
+        value, rate, cov = self.kalman   # filters.kalman_step
+        dt, q, r = self.dt_s, self.accel_sd ** 2, self.measurement_sd ** 2
+        value = value + dt * rate
+        p00, p01, p11 = cov[:, 0, 0], cov[:, 0, 1], cov[:, 1, 1]
+        p00 = p00 + 2 * dt * p01 + dt * dt * p11 + q * dt ** 3 / 3
+        p01 = p01 + dt * p11 + q * dt ** 2 / 2
+        p11 = p11 + q * dt
+        innovation = z - value
+        k0, k1 = p00 / (p00 + r), p01 / (p00 + r)
+        value, rate = value + k0 * innovation, rate + k1 * innovation
+        cov = np.stack([np.stack([(1 - k0) * p00, (1 - k0) * p01], -1), np.stack([(1 - k0) * p01, p11 - k1 * p01], -1)], -2)
+        self.kalman = [value, rate, cov]
+        first = value if self.filter.kind in ("kalman", "kalman+lowpass") else z
+        self.lowpass = self.lowpass + self.lowpass_alpha * (first - self.lowpass)
+        out = self.lowpass if self.filter.kind == "kalman+lowpass" else first
+        return out[:3], float(out[3]), _unit(out[4:])
 
 
 def property_factors(rng: np.random.Generator, config: ValveConfig) -> dict:
@@ -40,10 +131,6 @@ class NativeValve:
     def __init__(self, config: ValveConfig, shape: Optional[str] = None):
         import mujoco
         self._mujoco = mujoco
-        if config.disturbance.moves_valve or config.disturbance.location_noise_m > 0 \
-                or config.disturbance.orientation_noise_deg > 0:
-            fail("disturbance", config.disturbance.__dict__,
-                 "the native MuJoCo runner does not reproduce valve motion or sensor noise yet")
         shape = shape or config.shape
         if shape not in SHAPES:
             fail("shape", shape, f"the native runner needs one handle shape: one of {', '.join(SHAPES)}")
@@ -61,6 +148,10 @@ class NativeValve:
         self.ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
         self.physics_step_s = []
         self.factors = {}
+        self.disturbance = Disturbance(config)
+        self.valve_base = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "valve_base")
+        self.valve_mocap = int(self.model.body_mocapid[self.valve_base])
+        self.valve_base_pos = self.model.body_pos[self.valve_base].copy()
 
     def _apply_model(self, factors: dict) -> None:
         """Shape parking and case factors on the model, as randomization.randomize does per env."""
@@ -85,8 +176,10 @@ class NativeValve:
     def reset(self, seed: int = 0) -> np.ndarray:
         """A new episode (case factors drawn from `seed`); returns the observation [45]."""
         mj, cfg, ix = self._mujoco, self.config, self.index
-        self.factors = property_factors(np.random.default_rng(seed), cfg)
+        rng = np.random.default_rng(seed)
+        self.factors = property_factors(rng, cfg)
         self._apply_model(self.factors)
+        self.disturbance.reset(rng)   # walks and noise draw from the episode's own stream
         mj.mj_resetData(self.model, self.data)
         d = self.data
         if cfg.task == "turn":  # grasped, as env.py's reset_with
@@ -98,10 +191,14 @@ class NativeValve:
         d.ctrl[:] = 0.0
         d.ctrl[ix["arm_actuators"]] = arm_q
         d.ctrl[ix["finger_actuators"]] = finger_ctrl
+        if self.valve_mocap >= 0:
+            d.mocap_pos[self.valve_mocap] = self.valve_base_pos
+            d.mocap_quat[self.valve_mocap] = self.model.body_quat[self.valve_base]
         mj.mj_forward(self.model, d)
         self.previous_action = np.zeros(ACTION_SIZE)
         self.failed = False
         self.time_s = 0.0
+        self._observe()
         return self.observation()
 
     def step(self, action: np.ndarray) -> np.ndarray:
@@ -118,6 +215,10 @@ class NativeValve:
         ctrl[ix["arm_actuators"]] += cfg.action_scale_rad * action[:6]
         ctrl[ix["finger_actuators"]] += FINGER_SPEED_M_PER_STEP * action[6]
         d.ctrl[:] = np.clip(ctrl, self.ctrl_low, self.ctrl_high)
+        if cfg.disturbance.moves_valve:   # env.step_with: the valve base moves before the physics
+            offset_m, tilt_rad = self.disturbance.motion(self.time_s + cfg.scene.ctrl_dt_s)
+            d.mocap_pos[self.valve_mocap] = self.valve_base_pos + offset_m
+            d.mocap_quat[self.valve_mocap] = Disturbance.tilt_quat(tilt_rad)
         for _ in range(cfg.scene.n_substeps):
             start = time.perf_counter()
             mj.mj_step(self.model, d)
@@ -130,6 +231,7 @@ class NativeValve:
             self.failed = True
         self.time_s += cfg.scene.ctrl_dt_s
         self.previous_action = action
+        self._observe()
         return self.observation()
 
     @property
@@ -141,14 +243,19 @@ class NativeValve:
         """target - valve angle, degrees (signed, as env.py's info['angle_error_deg'])."""
         return float(np.degrees(self.config.target_angle_rad - self.valve_angle_rad))
 
+    def _observe(self) -> None:
+        """The observed valve pose after this step: noisy and filtered as the env's config says."""
+        d, ix = self.data, self.index
+        self.observed = self.disturbance.observe(d.site_xpos[ix["handle_site"]].copy(), self.valve_angle_rad,
+                                                 d.xmat[ix["valve_body"]].reshape(3, 3)[:, 2].copy())
+
     def observation(self) -> np.ndarray:
-        """The flat observation of env.OBSERVATION_FIELDS (no sensor noise)."""
+        """The flat observation of env.OBSERVATION_FIELDS (the valve pose as observed)."""
         d, ix = self.data, self.index
         target = self.config.target_angle_rad
-        angle = self.valve_angle_rad
+        handle, angle, axis = self.observed
         obs = np.concatenate([
             d.qpos[ix["arm_qpos"]], d.qvel[ix["arm_qvel"]], d.qpos[ix["finger_qpos"]],
             d.site_xpos[ix["grip_site"]], d.site_xmat[ix["grip_site"]].reshape(3, 3)[:, 2],
-            d.site_xpos[ix["handle_site"]], d.xmat[ix["valve_body"]].reshape(3, 3)[:, 2],
-            [angle, target, target - angle], self.previous_action])
+            handle, axis, [angle, target, target - angle], self.previous_action])
         return np.where(np.isfinite(obs), obs, 0.0)

@@ -7,7 +7,7 @@ import json
 
 def cmd_export(args) -> int:
     from netaif_jax.api import export_controller
-    r = export_controller(args.checkpoint, args.out, args.step, args.env_index)
+    r = export_controller(args.checkpoint, args.out, args.step, args.env_index, mode=args.mode)
     print(json.dumps(r, indent=2, sort_keys=True) if args.json else
           f"wrote {r['artifact']} ({r['bytes']} bytes; network {r['network']['nodes']} nodes, "
           f"{r['network']['connections']} connections) from env {r['env_index']} "
@@ -21,9 +21,16 @@ def cmd_deploy_check(args) -> int:
     check_positive_int("episodes", args.episodes)
     check_positive_int("iterations", args.iterations)
     from experiments import sim_to_sim
+    from envs.config_util import fail, parse_value
+    env_overrides = {}
+    for assignment in args.env_set or []:
+        key, sep, value = assignment.partition("=")
+        if not sep:
+            fail("--env-set", assignment, "takes FIELD=VALUE, e.g. disturbance.orientation_noise_deg=2")
+        env_overrides[key] = parse_value(value)
     summary = sim_to_sim.deploy_check(args.artifact, shape=args.shape, case=args.case, deviation=args.deviation,
                                       episodes=args.episodes, iterations=args.iterations, seed=args.seed,
-                                      tolerance_deg=args.tolerance_deg)
+                                      tolerance_deg=args.tolerance_deg, env_overrides=env_overrides)
     if args.json:
         print(json.dumps(summary, indent=2, sort_keys=True))
         return 0
@@ -45,6 +52,9 @@ def add_commands(sub) -> None:
     export.add_argument("--env-index", dest="env_index", type=int, default=None,
                         help="which network of the batch (default: the one with the smallest final error)")
     export.add_argument("--step", type=int, default=None, help="checkpoint step (default: the newest)")
+    export.add_argument("--mode", default=None, choices=("frozen", "adaptive", "online"),
+                        help="the trained protocol's mode the file runs in (frozen: no redraws); default: "
+                             "the run's own redraw rule")
     export.add_argument("--out", default="controller.netaif")
     export.add_argument("--json", action="store_true")
     export.set_defaults(func=cmd_export)
@@ -58,5 +68,8 @@ def add_commands(sub) -> None:
     check.add_argument("--iterations", type=int, default=2000)
     check.add_argument("--seed", type=int, default=0)
     check.add_argument("--tolerance-deg", dest="tolerance_deg", type=float, default=None)
+    check.add_argument("--env-set", dest="env_set", action="append", metavar="FIELD=VALUE",
+                       help="a ValveConfig field of the native env, e.g. disturbance.location_noise_m=0.005 "
+                            "or filter.kind=kalman (valve motion, sensor noise and filters run natively)")
     check.add_argument("--json", action="store_true")
     check.set_defaults(func=cmd_deploy_check)
