@@ -369,9 +369,21 @@ def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, r
     return frame
 
 
+def trained_method_name(mode: str) -> str:
+    return f"NetAIF trained ({mode})"
+
+
+def trained_base(base: RunConfig, trained: str, mode: str) -> RunConfig:
+    """NetAIF's base config started from the trained networks at `trained` in `mode`."""
+    from netaif_jax.config import resolve_init
+    return resolve_init(base.replace(**{"init.path": os.path.abspath(trained), "init.mode": mode}))
+
+
 def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str], out_dir: str,
-            log=None) -> dict:
-    """Runs every experiment and returns what the report needs (also stored under out_dir)."""
+            log=None, trained: Optional[str] = None, trained_modes: Sequence[str] = ()) -> dict:
+    """Runs every experiment and returns what the report needs (also stored under out_dir).
+    trained: a run folder of trained networks (RunConfig.init.path); each of trained_modes adds
+    the trained-controller protocol in that mode as a method of its own (Experiment 3)."""
     import jax
     import pandas as pd
     from netaif_jax import metrics
@@ -458,6 +470,20 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     brackets_by_method = {"NetAIF": brackets}
     rounds_by_method = {"NetAIF": round_no}
     methods = {"NetAIF": {"method": "NetAIF", "summary": {}, "wall_s": netaif.run_s, "compile_s": netaif.compile_s}}
+    # The trained-controller protocol: the same rows, each env starting from its stored network.
+    for mode in trained_modes if trained else ():
+        name = trained_method_name(mode)
+        grid = NetaifGrid(cfg, trained_base(base, trained, mode), batch_envs, log)
+        fingerprint = hashlib.sha256(json.dumps(grid.trained.source, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+        def trained_rows(rows, round_no, grid=grid, name=name):
+            return grid.evaluate(rows, round_no, f"{name} round {round_no}"), {"source": grid.trained.source["path"]}
+
+        brackets_by_method[name], rounds_by_method[name], _, _ = bisect(name, f"netaif_trained_{mode}_{fingerprint}",
+                                                                        trained_rows)
+        methods[name] = {"method": name, "summary": {"init": grid.run.init.to_dict() | {"source": "see config.json"},
+                                                     "redraws": grid.run.network.redraws},
+                         "wall_s": grid.run_s, "compile_s": grid.compile_s}
     # Baselines (PD, then each RL run) through the shared harness on the same rows: Fig. 6 and
     # their own Tables 5-6 bisection.
     for index, run_dir in enumerate([None] + list(baseline_dirs)):
@@ -562,7 +588,8 @@ def config_hash(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[s
 
 
 def reproduce(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str], out: str,
-              netaif_config: Optional[str] = None) -> str:
+              netaif_config: Optional[str] = None, trained: Optional[str] = None,
+              trained_modes: Sequence[str] = ("frozen", "adaptive")) -> str:
     """Runs (or resumes) a whole reproduction into `out` and writes its report; returns the
     report's summary text. base: NetAIF's resolved RunConfig (backend resolved: the report
     names the physics that ran); baseline_dirs: `netaif baseline ... --out DIR` folders;
@@ -575,16 +602,25 @@ def reproduce(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str
             raise ConfigError(f"config field 'baselines' = {run_dir!r} is not allowed: needs a folder written by "
                               "`netaif baseline METHOD --out DIR` (summary.json and policy_checkpoint/)")
     netaif_run_config(cfg, base, 1)   # validates the batch config before anything compiles
+    if trained:
+        from envs.config_util import check_choice
+        for mode in trained_modes:
+            check_choice("trained_modes", mode, ("frozen", "adaptive", "online"))
+        if not os.path.exists(trained):
+            raise ConfigError(f"config field 'trained' = {trained!r} is not allowed: needs a run folder with "
+                              "checkpoints (netaif run --checkpoint-every) or a controller file")
     StageStore.check(out, resume_hash(cfg, base))  # before config.json changes
     from netaif_jax import runtime
     runtime.configure()
     os.makedirs(out, exist_ok=True)
     resolved = {"reproduce": cfg.to_dict(), "netaif": base.to_dict(), "baselines": baseline_dirs,
+                "trained": os.path.abspath(trained) if trained else None,
+                "trained_modes": list(trained_modes) if trained else [],
                 "hash": config_hash(cfg, base, baseline_dirs)}
     with open(os.path.join(out, "config.json"), "w") as f:
         json.dump(resolved, f, indent=2, sort_keys=True)
     from experiments import report
-    measured = run_all(cfg, base, baseline_dirs, out)
+    measured = run_all(cfg, base, baseline_dirs, out, trained=trained, trained_modes=trained_modes if trained else ())
     measured["netaif_config"] = netaif_config  # the report names where NetAIF's options came from
     with open(os.path.join(out, "config.json"), "w") as f:
         resolved["netaif_batch_run"] = measured["run_config"].to_dict()

@@ -27,7 +27,11 @@ PLACEHOLDERS = re.compile(r"\b(nan|none|null|todo|tbd|placeholder|xxx)\b", re.IG
 def tiny_report(tmp_path_factory):
     from experiments.cli.main import main
     out = str(tmp_path_factory.mktemp("reproduce"))
-    assert main(["reproduce", "--size", "tiny", "--out", out]) == 0
+    # Trained networks for the trained-controller protocol's column (Experiment 3): 3 envs, one per shape.
+    trained = str(tmp_path_factory.mktemp("trained"))
+    assert main(["run", "--shape", "all", "--envs", "3", "--iterations", "40", "--chunk", "20", "--seed", "100000",
+                 "--checkpoint-every", "40", "--quiet", "--json", "--out", trained]) == 0
+    assert main(["reproduce", "--size", "tiny", "--out", out, "--trained", trained, "--trained-modes", "frozen"]) == 0
     with open(os.path.join(out, "REPORT.md")) as f:
         return out, f.read()
 
@@ -62,6 +66,27 @@ def test_report_has_every_table_numeric(tiny_report):
     hits = [m.group(0) for m in PLACEHOLDERS.finditer(body) if m.group(0).lower() != "none"]
     assert not hits, hits
     assert "## Where our measurements disagree with the paper" in text
+
+
+def test_the_trained_protocol_is_a_method_of_its_own_in_the_report(tiny_report):
+    """Experiment 3: `--trained` adds the trained-controller protocol (frozen) beside NetAIF
+    online and PD in Tables 5-6, with its own rows in results.parquet, started from the
+    recorded networks and never redrawing."""
+    import pandas as pd
+    out, text = tiny_report
+    table = pd.read_parquet(os.path.join(out, "results.parquet"))
+    mine = table[table["method"] == "NetAIF trained (frozen)"]
+    assert len(mine) > 0 and set(mine["experiment"]) >= {"fig6", "table5", "table6"}
+    assert set(mine["backend"]) == {"mujoco"} and (mine["resets_total"] == 0).all()
+    assert (table[table["method"] == "NetAIF"]["resets_total"] > 0).any()
+    header = next(line for line in _section(text, "### Table 5").splitlines() if line.startswith("| test"))
+    assert "NetAIF trained (frozen)" in header and "PD" in header
+    rows = _table_rows(_section(text, "### Table 5"))
+    column = [c.strip() for c in header.strip("|").split("|")].index("NetAIF trained (frozen)")
+    assert all(row[column] for row in rows)
+    with open(os.path.join(out, "config.json")) as f:
+        config = json.load(f)
+    assert config["trained_modes"] == ["frozen"] and os.path.isdir(config["trained"])
 
 
 def test_report_pngs_open_and_raw_results_are_complete(tiny_report):
@@ -150,9 +175,12 @@ def test_an_interrupted_reproduction_resumes_with_the_same_numbers(tiny_report, 
     for name in ("REPORT.md", "results.parquet"):
         os.remove(os.path.join(copy, name))
     capsys.readouterr()
-    assert main(["reproduce", "--size", "tiny", "--out", copy]) == 0
+    with open(os.path.join(out, "config.json")) as f:
+        trained = json.load(f)["trained"]
+    assert main(["reproduce", "--size", "tiny", "--out", copy, "--trained", trained, "--trained-modes", "frozen"]) == 0
     log = capsys.readouterr().err
     assert "NetAIF round 1: loaded" in log and "deployment timing: loaded" in log
+    assert "NetAIF trained (frozen) round 1: loaded" in log
     assert "videos: loaded" in log or "videos: skipped" in log
     assert "NetAIF grid programs compiled" not in log      # no NetAIF work was redone
     assert re.search(r"pd: \d+ envs x \d+ iterations", log)  # the missing stage was
@@ -161,5 +189,6 @@ def test_an_interrupted_reproduction_resumes_with_the_same_numbers(tiny_report, 
     again = pd.read_parquet(os.path.join(copy, "results.parquet")).sort_values(key, kind="stable").reset_index(drop=True)
     pd.testing.assert_frame_equal(first, again)
     assert os.path.exists(os.path.join(copy, "REPORT.md"))
-    code = main(["reproduce", "--size", "tiny", "--seeds", "2", "--out", copy])
+    code = main(["reproduce", "--size", "tiny", "--seeds", "2", "--out", copy, "--trained", trained,
+                 "--trained-modes", "frozen"])
     assert code == 2 and "'out'" in capsys.readouterr().err

@@ -25,7 +25,8 @@ def cmd_reproduce(args) -> int:
     if args.backend is not None:
         base = base.replace(**{"env.backend": args.backend})
     base = resolve_backend(base)  # the report names the physics that ran, and the resume hash holds it
-    print(reproduce.reproduce(cfg, base, args.baselines or [], args.out, netaif_config=args.netaif_config))
+    print(reproduce.reproduce(cfg, base, args.baselines or [], args.out, netaif_config=args.netaif_config,
+                              trained=args.trained, trained_modes=args.trained_modes))
     return 0
 
 
@@ -39,6 +40,11 @@ def add_commands(sub) -> None:
     p.add_argument("--netaif-config", dest="netaif_config", default=None,
                    help="a RunConfig JSON (e.g. a sweep's best_config.json): its network and control law")
     p.add_argument("--baselines", nargs="*", default=[], help="run folders of `netaif baseline ppo|sac... --out DIR`")
+    p.add_argument("--trained", default=None, metavar="RUN_DIR",
+                   help="trained networks (a `netaif run --checkpoint-every` folder): adds the trained-controller "
+                        "protocol (Experiment 3) as methods of their own")
+    p.add_argument("--trained-modes", dest="trained_modes", nargs="*", default=["frozen", "adaptive"],
+                   help="the trained protocol's modes to run (frozen, adaptive, online)")
     p.add_argument("--seeds", type=int, default=0, help="envs per shape and grid point (overrides the preset)")
     p.add_argument("--iterations", type=int, default=0, help="iterations per run (overrides the preset)")
     p.add_argument("--time-budget", dest="time_budget", type=float, default=0.0,
