@@ -262,7 +262,10 @@ class InitConfig(_Config):
     """
 
     path: str = ""
-    assignment: str = "own_index"
+    # Defaults chosen by a rule written before its runs (docs/robustness/README.md, issue 37):
+    # on tuning seeds frozen best_per_shape held 5 of the ten Table 5-6 rows at 95% accuracy,
+    # frozen own_index 4, adaptive own_index 3, all 100% converged undisturbed.
+    assignment: str = "best_per_shape"
     mode: str = "frozen"
     adaptive_smoothing: float = 0.95
     adaptive_noise_margin: float = 5.0

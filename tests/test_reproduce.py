@@ -112,7 +112,7 @@ def test_report_pngs_open_and_raw_results_are_complete(tiny_report):
     assert set(pd_rows["test"][pd_rows["experiment"] != "fig6"]) == set(reproduce.TESTS)
     assert pd_rows["failure_class"].notna().all()
     assert set(table["backend"]) == {"mujoco"}
-    assert re.search(r"\| test \| paper \| NetAIF \| PD \| NetAIF's evaluated points", text)
+    assert re.search(r"\| test \| paper \| NetAIF \| NetAIF trained \(frozen\) \| PD \| NetAIF's evaluated points", text)
     assert np.isfinite(table["final_error_deg"]).all()
     # Videos: one GIF per shape that opens with frames, or a skip that says why (no GL here).
     if "Rollout videos were skipped:" in text:

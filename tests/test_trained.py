@@ -39,7 +39,7 @@ def _deploy(source, mode: str, path=None, **overrides):
 
 def test_frozen_start_runs_the_stored_weights_and_never_redraws(source):
     networks = source["networks"]
-    result = _deploy(source, "frozen")
+    result = _deploy(source, "frozen", **{"init.assignment": "own_index"})
     net = result.arrays  # numpy per-env arrays
     assert result.config.network.redraws == "off"
     assert result.summary["protocol"] == "trained (frozen)"
