@@ -267,12 +267,17 @@ class InitConfig(_Config):
     # frozen own_index 4, adaptive own_index 3, all 100% converged undisturbed.
     assignment: str = "best_per_shape"
     mode: str = "frozen"
+    # The adaptive test: a channel is redrawn after 10 failed tests in a row, 100 iterations
+    # apart (1,000 iterations with its smoothed error above max(0.03, 5 noise sd) and not
+    # shrinking 5% per test). Chosen by a rule written before the runs (docs/robustness/
+    # README.md): patience 3 (floor 0.01 / 0.03 / 0.1) redrew under noise and valve motion and
+    # lost rows; patience 10 held as many rows as frozen with the best mean accuracy.
     adaptive_smoothing: float = 0.95
     adaptive_noise_margin: float = 5.0
     adaptive_interval: int = 100
-    adaptive_patience: int = 3
+    adaptive_patience: int = 10
     adaptive_shrink: float = 0.05
-    adaptive_floor: float = 0.01
+    adaptive_floor: float = 0.03
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):

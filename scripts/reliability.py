@@ -89,7 +89,10 @@ def stage_rows(result, rows, default_target_deg, default_direction):
                     "p95_error_deg": s["final_error_deg"]["p95"], "accuracy_pct": s["accuracy_pct"],
                     "iterations_median": s["iterations_to_convergence"]["median"],
                     "failure_classes": s["failure_classes"],
-                    "grasp_lost_at_median": float(np.median(lost[lost >= 0])) if (lost >= 0).any() else None})
+                    "grasp_lost_at_median": float(np.median(lost[lost >= 0])) if (lost >= 0).any() else None,
+                    # weights redrawn per env (NetAIF): a frozen network's are 0
+                    "redraws_median": (float(np.median(result["resets_total"][index])) if "resets_total" in result
+                                       else None)})
     return out
 
 
@@ -212,7 +215,7 @@ def main() -> int:
             grid_compile_s = grid.compile_s
         result = {k: np.concatenate([p[k] for p in parts]) for k in
                   ("final_error_deg", "converged", "iterations_to_convergence", "failed", "failure_class",
-                   "grasp_lost_at")}
+                   "grasp_lost_at") + (("resets_total",) if all("resets_total" in p for p in parts) else ())}
         stage = {"label": label, "stage": name, "cells": [c.__dict__ for c in cells], "seeds": seeds,
                  "first_seed": args.first_seed, "iterations": args.iterations,
                  "rows": stage_rows(result, rows, base.env.target_deg, base.env.direction),
