@@ -197,14 +197,17 @@ def _checkpoint_dir(path: str) -> str:
     return inner if os.path.isdir(inner) else path
 
 
-def export_controller(checkpoint_path: str, out: str, step=None, env_index=None, mode: Optional[str] = None) -> dict:
+def export_controller(checkpoint_path: str, out: str, step=None, env_index=None, mode: Optional[str] = None,
+                      control_law: Optional[dict] = None) -> dict:
     """Exports one network of a checkpointed run as a deployment file (and its StableHLO step).
 
     checkpoint_path: a run's out folder (or its checkpoints/ folder); step: the checkpoint step
     (default latest); env_index: which env's network (default: the best final error); mode: the
     trained protocol's mode the file runs in (RunConfig.init.mode: "frozen", "adaptive",
     "online"; its network.redraws and essential test go into the file), default: the run's own
-    redraw rule (a file that keeps learning as the run did). Returns
+    redraw rule (a file that keeps learning as the run did); control_law: ControlLawConfig fields
+    the file's law runs with instead of the run's (e.g. {"grasp_position_trust": 1.0}: one law
+    setting per filter case). Returns
     what was written: {'artifact', 'bytes', 'env_index', 'final_error_deg', ...}. Load the file
     with load_controller(path) (deploy.Controller.load: NumPy only).
     """
@@ -219,9 +222,11 @@ def export_controller(checkpoint_path: str, out: str, step=None, env_index=None,
     record = checkpoint.read_record(directory, step)
     experiment = rollout.Experiment(RunConfig.from_dict(record["config"]))
     params, carry, done, record = checkpoint.restore(directory, experiment, step)
-    if mode is not None:   # the file's options are the trained protocol's (the weights are the run's)
+    if mode is not None or control_law:   # the file's options (the weights are the run's)
         from netaif_jax.config import resolve_init
-        deployed = resolve_init(experiment.run.replace(**{"init.path": os.path.abspath(directory), "init.mode": mode}))
+        deployed = experiment.run.replace(**{f"control_law.{k}": v for k, v in (control_law or {}).items()})
+        if mode is not None:
+            deployed = resolve_init(deployed.replace(**{"init.path": os.path.abspath(directory), "init.mode": mode}))
         experiment = rollout.Experiment(deployed, env=experiment.env)
     final_error = np.abs(np.asarray(carry.env_state.info["angle_error_deg"]))
     index = int(np.argmin(final_error)) if env_index is None else env_index

@@ -51,6 +51,9 @@ def main() -> int:
     parser.add_argument("--trained", required=True, help="the trained run folder (netaif run --checkpoint-every)")
     parser.add_argument("--mode", default="frozen", choices=("frozen", "adaptive", "online"))
     parser.add_argument("--rows", default=PAPER_ROWS)
+    parser.add_argument("--law-set", dest="law_set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="control_law fields of the exported files (e.g. filter case C's law)")
+    parser.add_argument("--tag", default="", help="a name for this law in the file names")
     parser.add_argument("--episodes", type=int, default=32, help="per shape and row")
     parser.add_argument("--iterations", type=int, default=2000)
     parser.add_argument("--first-seed", dest="first_seed", type=int, default=0)
@@ -67,18 +70,20 @@ def main() -> int:
     from envs.valve.config import SHAPES
     files = {}
     for shape_id, shape in enumerate(SHAPES):   # export once; the files are the deployment artifacts
-        path = os.path.join(args.out, f"controller_{shape}_{args.mode}.netaif")
+        path = os.path.join(args.out, f"controller_{shape}_{args.mode}{args.tag}.netaif")
         if not os.path.exists(path):
             from netaif_jax import api, trained
             networks = trained.load(args.trained)
             index = int(trained.assign(networks, np.asarray([shape_id]), "best_per_shape")[0])
-            api.export_controller(args.trained, path, env_index=index, mode=args.mode)
+            from envs.config_util import parse_value
+            law = {k: parse_value(v) for k, _, v in (a.partition("=") for a in args.law_set)}
+            api.export_controller(args.trained, path, env_index=index, mode=args.mode, control_law=law)
         files[shape] = path
     from experiments import sim_to_sim
     from netaif_jax import metrics
     from tqdm import tqdm
     for test, value in rows:
-        out = os.path.join(args.out, f"{test}={value:g}.json")
+        out = os.path.join(args.out, f"{test}={value:g}{args.tag}.json")
         if os.path.exists(out):
             print(f"{out}: done already, skipped", flush=True)
             continue
@@ -94,7 +99,7 @@ def main() -> int:
         errors = np.concatenate([np.asarray(r["final_error_deg"]) for r in per_shape.values()])
         target = 45.0
         converged = int(np.sum(errors <= 0.5))
-        record = {"test": test, "value": value, "mode": args.mode, "episodes_per_shape": args.episodes,
+        record = {"test": test, "value": value, "mode": args.mode, "law_set": args.law_set, "episodes_per_shape": args.episodes,
                   "first_seed": args.first_seed, "iterations": args.iterations, "per_shape": per_shape,
                   "accuracy_pct": metrics.accuracy_pct(errors, target),
                   "accuracy_ci95": bootstrap_accuracy_ci(errors, target),
@@ -110,7 +115,7 @@ def main() -> int:
               f"({errors.size} episodes, {record['wall_s']:.0f} s)", flush=True)
     lines = ["| row | episodes | accuracy [95% CI] | converged [95% Wilson] | redraws |", "| --- | ---: | ---: | ---: | ---: |"]
     for test, value in rows:
-        path = os.path.join(args.out, f"{test}={value:g}.json")
+        path = os.path.join(args.out, f"{test}={value:g}{args.tag}.json")
         if not os.path.exists(path):
             continue
         with open(path) as f:
@@ -120,7 +125,7 @@ def main() -> int:
         lines.append(f"| {test} {value:g} | {n} | {r['accuracy_pct']:.1f}% [{r['accuracy_ci95'][0]:.1f}, "
                      f"{r['accuracy_ci95'][1]:.1f}] | {100 * r['converged_fraction']:.1f}% [{100 * r['converged_ci95'][0]:.1f}, "
                      f"{100 * r['converged_ci95'][1]:.1f}] | {resets} |")
-    with open(os.path.join(args.out, "summary.md"), "w") as f:
+    with open(os.path.join(args.out, f"summary{args.tag}.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -156,13 +156,18 @@ def main() -> int:
                         help="envs per compiled batch (0: the largest stage in one batch)")
     parser.add_argument("--set", action="append", metavar="KEY=VALUE",
                         help="override a field of the config, e.g. --set env.scene.physics_preset=legacy-10-iterations")
-    parser.add_argument("--method", default="netaif", choices=("netaif", "pd"),
-                        help="netaif (the config's network) or pd (the PD baseline on the config's control law)")
+    parser.add_argument("--method", default="netaif", choices=("netaif", "pd", "rl"),
+                        help="netaif (the config's network), pd (the PD baseline on the config's control law) "
+                             "or rl (a trained brax policy: --run-dir)")
+    parser.add_argument("--run-dir", dest="run_dir", default=None,
+                        help="with --method rl: a `netaif baseline ... --out DIR` folder (its policy checkpoint)")
     parser.add_argument("--backend", default=None,
                         help="physics: mujoco (native, the CPU default), mjx or auto; recorded in every stage file")
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
     stages = [parse_stage(s) for s in args.stage]  # bad cells fail here, before any compile
+    if (args.method == "rl") != (args.run_dir is not None):
+        parser.error("--run-dir goes with --method rl (and --method rl needs it)")
     runtime.configure()
     import jax
     from envs.valve.config import SHAPES
@@ -184,6 +189,8 @@ def main() -> int:
     label = args.label or (os.path.splitext(os.path.basename(args.config))[0] if args.config else "defaults")
     if args.method == "pd" and not args.label:
         label = f"pd-{label}"
+    if args.method == "rl" and not args.label:
+        label = os.path.basename(os.path.normpath(args.run_dir))
     os.makedirs(args.out, exist_ok=True)
     layouts = {name: reproduce.layout(cells, lambda cell: SHAPES, seeds) for name, cells, seeds in stages}
     batch = args.batch_envs or max(len(rows) for rows in layouts.values())
@@ -199,10 +206,10 @@ def main() -> int:
         rows = layouts[name]
         start = time.perf_counter()
         log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
-        if args.method == "pd":   # the shared harness on the same rows; one program per stage size
+        if args.method in ("pd", "rl"):   # the shared harness on the same rows; one program per stage size
             import dataclasses
             stage_cfg = dataclasses.replace(cfg, seed=args.first_seed + 1000 * number)
-            result, info = reproduce.evaluate_baseline(None, stage_cfg, base, rows, log)
+            result, info = reproduce.evaluate_baseline(args.run_dir, stage_cfg, base, rows, log)
             parts, compile_before = [result], 0.0
             grid_compile_s = info["compile_s"]
         else:

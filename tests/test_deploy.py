@@ -386,6 +386,11 @@ def test_sim_to_sim_runs_a_frozen_controller_under_sensor_noise_and_valve_motion
     frozen = str(tmp_path / "frozen.netaif")
     assert cli.main(["export", str(pipeline["out"]), "--mode", "frozen", "--out", frozen, "--json"]) == 0
     assert deploy.read_artifact(frozen)[0]["options"]["redraws"] == "off"
+    trusting = str(tmp_path / "trusting.netaif")
+    assert cli.main(["export", str(pipeline["out"]), "--mode", "frozen", "--law-set", "grasp_axis_trust=1",
+                     "--out", trusting, "--json"]) == 0
+    law = deploy.read_artifact(trusting)[0]["control_law"]
+    assert law["grasp_axis_trust"] == 1 and law["grasp_position_trust"] == 0
     noisy = sim_to_sim.deploy_check(frozen, shape="square", episodes=2, iterations=DEPLOY_ITERATIONS, seed=3,
                                     env_overrides={"disturbance.orientation_noise_deg": 2.0, "filter.kind": "kalman"})
     assert noisy["per_episode_resets"] == [0, 0]

@@ -7,7 +7,14 @@ import json
 
 def cmd_export(args) -> int:
     from netaif_jax.api import export_controller
-    r = export_controller(args.checkpoint, args.out, args.step, args.env_index, mode=args.mode)
+    from envs.config_util import fail, parse_value
+    law = {}
+    for assignment in args.law_set or []:
+        key, sep, value = assignment.partition("=")
+        if not sep:
+            fail("--law-set", assignment, "takes FIELD=VALUE, e.g. grasp_position_trust=1")
+        law[key] = parse_value(value)
+    r = export_controller(args.checkpoint, args.out, args.step, args.env_index, mode=args.mode, control_law=law)
     print(json.dumps(r, indent=2, sort_keys=True) if args.json else
           f"wrote {r['artifact']} ({r['bytes']} bytes; network {r['network']['nodes']} nodes, "
           f"{r['network']['connections']} connections) from env {r['env_index']} "
@@ -55,6 +62,8 @@ def add_commands(sub) -> None:
     export.add_argument("--mode", default=None, choices=("frozen", "adaptive", "online"),
                         help="the trained protocol's mode the file runs in (frozen: no redraws); default: "
                              "the run's own redraw rule")
+    export.add_argument("--law-set", dest="law_set", action="append", metavar="FIELD=VALUE",
+                        help="a control_law field the file's law runs with (e.g. grasp_axis_trust=1)")
     export.add_argument("--out", default="controller.netaif")
     export.add_argument("--json", action="store_true")
     export.set_defaults(func=cmd_export)
