@@ -1,0 +1,99 @@
+"""Experiment 3's tables from reliability.py stage files: Tables 5-6 rows per protocol, pooled over shapes.
+
+    python scripts/experiment3_table.py runs/t37/eval --out docs/robustness/experiment3/tables.md
+
+For every stage file (LABEL__STAGE.json) and row: envs, the paper's accuracy (100 (1 - mean
+|error| / 45°)) with a 95% interval (normal approximation on the pooled mean error), the
+converged share with its Wilson interval, the median redraws per env and the largest failure
+class; then one column per label with a mark where accuracy >= 95% (Tables 5-6's criterion).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+PAPER = {"location_circle": 0.05, "orientation_circle": 20, "location_walk": 0.2, "orientation_walk": 20,
+         "location_noise_A": 0.005, "location_noise_B": 0.01, "location_noise_C": 0.1,
+         "orientation_noise_A": 2, "orientation_noise_B": 5, "orientation_noise_C": 20}
+
+
+def pooled(rows):
+    """(envs, accuracy %, accuracy CI, converged share, Wilson CI, median redraws, worst failure) of rows."""
+    from netaif_jax.metrics import converged_interval
+    n = sum(r["envs"] for r in rows)
+    mean = sum(r["mean_error_deg"] * r["envs"] for r in rows) / n
+    # pooled variance: within-shape variance plus the spread of the shape means
+    within = sum((r["error_sd_deg"] or 0.0) ** 2 * (r["envs"] - 1) for r in rows)
+    between = sum(r["envs"] * (r["mean_error_deg"] - mean) ** 2 for r in rows)
+    sd = math.sqrt((within + between) / max(n - 1, 1))
+    half = 1.96 * sd / math.sqrt(n)
+    accuracy = 100.0 * (1.0 - mean / 45.0)
+    converged = round(sum(r["converged_fraction"] * r["envs"] for r in rows))
+    low, high = converged_interval(converged, n)
+    failures = {k: sum(r["failure_classes"][k] * r["envs"] for r in rows) / n
+                for k in rows[0]["failure_classes"] if k != "converged"}
+    worst = max(failures, key=failures.get)
+    redraws = [r.get("redraws_median") for r in rows]
+    redraws = None if any(x is None for x in redraws) else sorted(redraws)[len(redraws) // 2]
+    return n, accuracy, (100.0 * (1 - (mean + half) / 45.0), 100.0 * (1 - (mean - half) / 45.0)), \
+        converged / n, (low, high), redraws, (worst, failures[worst])
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("folder")
+    parser.add_argument("--out", required=True)
+    args = parser.parse_args()
+    stages = []
+    for name in sorted(os.listdir(args.folder)):
+        if name.endswith(".json") and "__" in name:
+            with open(os.path.join(args.folder, name)) as f:
+                stages.append(json.load(f))
+    lines = ["| protocol | stage | row | envs | accuracy [95% CI] | converged [95% Wilson] | redraws (median) | "
+             "largest failure | backend |", "| --- | --- | --- | ---: | ---: | ---: | ---: | --- | --- |"]
+    held = {}
+    for stage in stages:
+        cells = {}
+        for r in stage["rows"]:
+            if r.get("test"):
+                key = f"{r['test']} {r['test_value']:g}"
+            else:
+                key = r["case"] if r["case"] == "default" else f"{r['case']} {r['deviation']:g}"
+                if stage["stage"] == "targets":
+                    key = f"{r['target_deg']:g}° {r['direction']}"
+            cells.setdefault(key, []).append(r)
+        for key, rows in cells.items():
+            n, acc, (alow, ahigh), conv, (clow, chigh), redraws, (worst, share) = pooled(rows)
+            red = "-" if redraws is None else f"{redraws:.0f}"
+            lines.append(f"| {stage['label']} | {stage['stage']} | {key} | {n} | {acc:.1f}% [{alow:.1f}, {ahigh:.1f}] | "
+                         f"{100 * conv:.1f}% [{100 * clow:.1f}, {100 * chigh:.1f}] | {red} | {worst} {100 * share:.0f}% | "
+                         f"{stage.get('backend', '?')} |")
+            test = rows[0].get("test")
+            if test in PAPER and abs(rows[0]["test_value"] - PAPER[test]) < 1e-12:
+                held.setdefault(stage["label"], {})[test] = acc
+    labels = sorted(held)
+    summary = ["| row (paper's level) | " + " | ".join(labels) + " |", "| --- |" + " ---: |" * len(labels)]
+    for test, value in PAPER.items():
+        cells = []
+        for label in labels:
+            acc = held[label].get(test)
+            cells.append("" if acc is None else f"{acc:.1f}%{' ✓' if acc >= 95.0 else ''}")
+        summary.append(f"| {test} {value:g} | " + " | ".join(cells) + " |")
+    summary.append("| rows held (>= 95%) | " + " | ".join(str(sum(a >= 95.0 for a in held[label].values()))
+                                                       for label in labels) + " |")
+    text = ("Accuracy at the paper's Table 5-6 levels (✓: >= 95%, the tables' criterion):\n\n" + "\n".join(summary)
+            + "\n\nEvery row of every stage:\n\n" + "\n".join(lines) + "\n")
+    with open(args.out, "w") as f:
+        f.write(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
