@@ -123,6 +123,28 @@ def test_numpy_network_matches_jax_step_on_a_recorded_sequence(pipeline, native_
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+def _replay_against_jax(experiment, params, state, choices, controller, errors):
+    """Runs JAX's network step over `errors` [T, I] and the NumPy controller on the same errors
+    and JAX's candidate draws (in edge order); asserts equal commands at every step. Returns
+    (redraws the NumPy network made, JAX's final NetworkState)."""
+    def body(s, e):
+        candidates = network.draw_candidates(params, s, choices)
+        s, command = network.apply(params, s, e, candidates, choices)
+        return s, (candidates, command)
+
+    final_state, (candidates, commands) = jax.jit(lambda s, e: jax.lax.scan(body, s, e))(state, jnp.asarray(errors))
+    _, _, blocks = export.edges(experiment.topology)
+    controller.reset(from_export=True)
+    resets = 0
+    for t in range(len(errors)):
+        values = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[:3]))
+        positions = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[3:]))
+        command = controller.step_error(errors[t], (values, positions))
+        resets += controller.network.resets_last
+        np.testing.assert_allclose(command, np.asarray(commands[t]), rtol=1e-5, atol=1e-6)
+    return resets, final_state
+
+
 def test_numpy_network_matches_jax_with_the_essential_noise_options_on(pipeline, native_run):
     """network.essential_noise's smoothing and margin, mirrored in the NumPy runtime: the same
     redraws and commands on a noisy error sequence (the options set on both sides)."""
@@ -137,22 +159,7 @@ def test_numpy_network_matches_jax_with_the_essential_noise_options_on(pipeline,
         np.float32(0.8), np.float32(2.0), np.float32(0.05))
     rng = np.random.default_rng(5)
     errors = (0.05 * rng.standard_normal((150, net.n_inputs)) + 0.02).astype(np.float32)
-
-    def body(s, e):
-        candidates = network.draw_candidates(params, s, experiment.choices)
-        s, command = network.apply(params, s, e, candidates, experiment.choices)
-        return s, (candidates, command)
-
-    final_state, (candidates, commands) = jax.jit(lambda s, e: jax.lax.scan(body, s, e))(state, jnp.asarray(errors))
-    _, _, blocks = export.edges(experiment.topology)
-    controller.reset(from_export=True)
-    resets = 0
-    for t in range(len(errors)):
-        values = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[:3]))
-        positions = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[3:]))
-        command = controller.step_error(errors[t], (values, positions))
-        resets += net.resets_last
-        np.testing.assert_allclose(command, np.asarray(commands[t]), rtol=1e-5, atol=1e-6)
+    resets, final_state = _replay_against_jax(experiment, params, state, experiment.choices, controller, errors)
     assert resets == int(final_state.resets_total - state.resets_total) and resets > 0
     np.testing.assert_allclose(net.noise_variance, np.asarray(final_state.noise_variance), rtol=1e-4)
     np.testing.assert_allclose(net.smoothed, np.asarray(final_state.essential_smoothed), rtol=1e-5, atol=1e-7)
@@ -172,22 +179,7 @@ def test_numpy_network_honours_the_trained_protocols_redraws(pipeline, redraws):
     rng = np.random.default_rng(11)
     errors = (np.linspace(0.0, 3.0, 120)[:, None] * (1 + 0.1 * rng.standard_normal((120, net.n_inputs)))
               ).astype(np.float32)
-
-    def body(s, e):
-        candidates = network.draw_candidates(params, s, choices)
-        s, command = network.apply(params, s, e, candidates, choices)
-        return s, (candidates, command)
-
-    final_state, (candidates, commands) = jax.jit(lambda s, e: jax.lax.scan(body, s, e))(state, jnp.asarray(errors))
-    _, _, blocks = export.edges(experiment.topology)
-    controller.reset(from_export=True)
-    resets = 0
-    for t in range(len(errors)):
-        values = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[:3]))
-        positions = export.gather(blocks, *(np.asarray(c[t]) for c in candidates[3:]))
-        command = controller.step_error(errors[t], (values, positions))
-        resets += net.resets_last
-        np.testing.assert_allclose(command, np.asarray(commands[t]), rtol=1e-5, atol=1e-6)
+    resets, final_state = _replay_against_jax(experiment, params, state, choices, controller, errors)
     assert resets == int(final_state.resets_total - state.resets_total)
     # frozen: never; essential: only the essential test's (it fires on this growing error).
     assert (resets == 0) if redraws == "off" else resets > 0

@@ -7,13 +7,8 @@ import json
 
 def cmd_export(args) -> int:
     from netaif_jax.api import export_controller
-    from envs.config_util import fail, parse_value
-    law = {}
-    for assignment in args.law_set or []:
-        key, sep, value = assignment.partition("=")
-        if not sep:
-            fail("--law-set", assignment, "takes FIELD=VALUE, e.g. grasp_position_trust=1")
-        law[key] = parse_value(value)
+    from experiments.cli.common import field_overrides
+    law = field_overrides(args.law_set or [])
     r = export_controller(args.checkpoint, args.out, args.step, args.env_index, mode=args.mode, control_law=law)
     print(json.dumps(r, indent=2, sort_keys=True) if args.json else
           f"wrote {r['artifact']} ({r['bytes']} bytes; network {r['network']['nodes']} nodes, "
@@ -28,13 +23,8 @@ def cmd_deploy_check(args) -> int:
     check_positive_int("episodes", args.episodes)
     check_positive_int("iterations", args.iterations)
     from experiments import sim_to_sim
-    from envs.config_util import fail, parse_value
-    env_overrides = {}
-    for assignment in args.env_set or []:
-        key, sep, value = assignment.partition("=")
-        if not sep:
-            fail("--env-set", assignment, "takes FIELD=VALUE, e.g. disturbance.orientation_noise_deg=2")
-        env_overrides[key] = parse_value(value)
+    from experiments.cli.common import field_overrides
+    env_overrides = field_overrides(args.env_set or [])
     summary = sim_to_sim.deploy_check(args.artifact, shape=args.shape, case=args.case, deviation=args.deviation,
                                       episodes=args.episodes, iterations=args.iterations, seed=args.seed,
                                       tolerance_deg=args.tolerance_deg, env_overrides=env_overrides)
