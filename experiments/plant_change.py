@@ -62,13 +62,7 @@ def run(base: RunConfig, change: PlantChange, progress: bool = False) -> dict:
     first = rollout.Experiment(first_run)
     prepare = None
     if first.run.init.path:
-        networks = trained.load(first.run.init.path)
-        trained.check_compatible(networks, first.run)
-        chosen = trained.assign(networks, np.asarray(first.env.default_shape_ids(first.run.envs)),
-                                first.run.init.assignment)
-
-        def prepare(params, carry):
-            return trained.apply(carry, params, first.params_in_axes, networks, chosen)
+        prepare = trained.loader(first.run)[1](first.params_in_axes)
 
     key = jax.random.PRNGKey(base.seed)
     before = rollout.run_chunks(first, key, prepare=prepare)

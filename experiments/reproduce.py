@@ -128,11 +128,11 @@ class NetaifGrid:
         self._advance = None
         # The trained-controller protocol (RunConfig.init): every batch starts from the stored
         # networks, each env the one its assignment picks for its shape.
-        self.trained = None
+        self.trained, self._prepare = None, None
         if self.run.init.path:
             from netaif_jax import trained
-            self.trained = trained.load(self.run.init.path)
-            trained.check_compatible(self.trained, self.run)
+            self.trained, prepare_for = trained.loader(self.run)
+            self._prepare = prepare_for(self.experiment.params_in_axes)
         # Totals over every process that worked on this reproduction (a resumed one included).
         counters = counters or {}
         self.compile_s = counters.get("compile_s", 0.0)
@@ -174,10 +174,8 @@ class NetaifGrid:
         key = jax.random.fold_in(jax.random.PRNGKey(self.run.seed), batch_no)
         start = time.perf_counter()
         params, carry = self._init(key, grid)
-        if self.trained is not None:
-            from netaif_jax import trained
-            chosen = trained.assign(self.trained, grid["shape_ids"], self.run.init.assignment)
-            params, carry = trained.apply(carry, params, self.experiment.params_in_axes, self.trained, chosen)
+        if self._prepare is not None:   # each env its stored network, by its grid shape
+            params, carry = self._prepare(params, carry)
         traces, resets = [], []
         bar = tqdm(total=self.run.iterations, desc=desc, unit="it", file=sys.stderr, leave=False)
         for _ in range(self.run.iterations // self.chunk):

@@ -96,17 +96,14 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
     prepare = None
     if run_config.init.path:
         from netaif_jax import trained
-        networks = trained.load(run_config.init.path)
-        trained.check_compatible(networks, run_config)
-        # Init gives env i the shape default_shape_ids(n)[i]; the choice follows it.
+        networks, prepare_for = trained.loader(run_config)
+        # Init gives env i the shape default_shape_ids(n)[i]; the record names the networks it gets.
         chosen = trained.assign(networks, np.asarray(experiment.env.default_shape_ids(run_config.envs)),
                                 run_config.init.assignment)
         # What the start came from goes into config.json (and the checkpoints) before anything runs.
         run_config = run_config.replace(**{"init.source": trained.chosen_record(networks, chosen)})
         experiment = rollout.Experiment(run_config, env=experiment.env)
-
-        def prepare(params, carry):
-            return trained.apply(carry, params, experiment.params_in_axes, networks, chosen)
+        prepare = prepare_for(experiment.params_in_axes)
     if out and writes:
         os.makedirs(out, exist_ok=True)
         with open(os.path.join(out, "config.json"), "w") as f:

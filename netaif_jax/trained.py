@@ -186,6 +186,22 @@ def chosen_record(trained: TrainedNetworks, chosen: np.ndarray) -> Dict:
     return record
 
 
+def loader(run: RunConfig):
+    """The stored networks of run.init.path, checked against `run`, and a `prepare(params,
+    carry)` for rollout.run_chunks that gives each env its assigned network by the carry's
+    shape ids: the one way every runner (api.run, the grid runner, plant_change) starts."""
+    networks = load(run.init.path)
+    check_compatible(networks, run)
+
+    def prepare_for(params_in_axes):
+        def prepare(params, carry):
+            chosen = assign(networks, np.asarray(carry.shape_ids), run.init.assignment)
+            return apply(carry, params, params_in_axes, networks, chosen)
+        return prepare
+
+    return networks, prepare_for
+
+
 def apply(carry, params, params_in_axes, trained: TrainedNetworks, chosen: np.ndarray):
     """(params, carry) with every env's weights, uniselector positions and table replaced by its
     chosen network's [B]. Signals, clocks, keys and the essential test's memory stay the fresh
