@@ -5,7 +5,9 @@ grip distance and redraws of every env at every iteration, and a line per lost g
         [--set network.essential_growth=0.3 ...]
 
 Writes OUT (npz): error_deg [T, B], channel_error [T, B, 7] (the control law's error, the
-network's input), command [T, B, 7], grip_distance_m [T, B], resets [T, B], grasp_lost_at [B].
+network's input), command [T, B, 7], grip_distance_m [T, B], resets [T, B], property_* [B] (each env's
+physics, randomization.property_values), phase [T, B] (the
+law's sub-goal, control_laws.PHASES), opening_m [T, B] (finger opening), grasp_lost_at [B].
 Prints, for the first lost grasps, when the grip passed 5 mm and 10 mm, the channel errors and
 commands then, and the redraws. The same program as `netaif run` (rollout.Experiment.iterate),
 with the error recomputed beside it, so it costs about twice a plain run. Use tuning seeds.
@@ -59,7 +61,10 @@ def main() -> int:
             info = c.env_state.info
             return c, {"error_deg": out.error_deg, "resets": out.resets, "channel_error": error,
                        "command": info["previous_action"],
-                       "grip_distance_m": jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"], axis=-1)}
+                       "grip_distance_m": jnp.linalg.norm(info["grip_pos_m"] - info["handle_pos_m"], axis=-1),
+                       # The full task's sub-goal (control_laws.PHASES index) and the fingers'
+                       # opening: which sub-goal a stalled run is stuck in.
+                       "phase": c.law_state.phase, "opening_m": info["finger_qpos_m"].mean(-1)}
         return jax.lax.scan(body, carry, None, length=chunk)
 
     advance = jax.jit(advance)
@@ -70,7 +75,11 @@ def main() -> int:
         pieces.append(jax.tree_util.tree_map(np.asarray, out))
     trace = {k: np.concatenate([p[k] for p in pieces]) for k in pieces[0]}
     lost = np.asarray(carry.outcome.grasp_lost_at)
-    np.savez_compressed(args.out, **trace, grasp_lost_at=lost, shape_id=np.asarray(carry.shape_ids))
+    from envs.valve import randomization
+    models, _ = experiment.models(carry.model_keys, carry.shape_ids)
+    properties = {f"property_{name}": value for name, value in
+                  randomization.property_values(experiment.env, models).items()}
+    np.savez_compressed(args.out, **trace, **properties, grasp_lost_at=lost, shape_id=np.asarray(carry.shape_ids))
     final = trace["error_deg"][-1]
     print(f"{run.envs} envs: {np.mean(final < run.tolerance_deg):.1%} inside {run.tolerance_deg} deg at the end, "
           f"{np.mean(lost >= 0):.1%} lost the grasp; median redraws {np.median(trace['resets'].sum(0)):.0f}")
