@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
+from envs.valve import randomization
 from netaif_jax import metrics
 
 
@@ -98,7 +99,8 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
         "failed": failed, "shape_id": np.asarray(info["shape_id"]),
         "final_grip_distance_m": np.linalg.norm(np.asarray(info["grip_pos_m"]) - np.asarray(info["handle_pos_m"]), axis=-1),
         "failure_class": metrics.classify_failures(final, converged, failed, outcome.grasp_lost_at,
-                                                   outcome.max_error_deg, outcome.window_error_deg, target_deg),
+                                                   outcome.max_error_deg, outcome.window_error_deg, target_deg,
+                                                   randomization.underpowered(env, models)),
         "grasp_lost_at": outcome.grasp_lost_at, "max_error_deg": outcome.max_error_deg,
         "wall_s": wall_s, "compile_s": compile_s,
     }

@@ -105,10 +105,12 @@ def grid_experiment_class():
                                   law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
             return params, carry
 
-        def advance(self, params, carry, n_iterations: int):
+        def models_of(self, carry):
             experiment = carry.env_state.info["experiment"]
-            models, in_axes = self.grid_models(carry.model_keys, carry.shape_ids, experiment["case_id"],
-                                               experiment["deviation"])
+            return self.grid_models(carry.model_keys, carry.shape_ids, experiment["case_id"], experiment["deviation"])
+
+        def advance(self, params, carry, n_iterations: int):
+            models, in_axes = self.models_of(carry)
             return jax.lax.scan(lambda c, _: self.iterate(params, c, models, in_axes), carry, None,
                                 length=n_iterations)
 
@@ -198,7 +200,8 @@ class NetaifGrid:
         return {"final_error_deg": final, "converged": converged,
                 "iterations_to_convergence": np.where(converged, last_outside + 1, -1),
                 "failed": failed, "shape_id": np.asarray(carry.shape_ids)[:n],
-                **rollout.outcome_arrays(carry, final, converged, failed, n=n),
+                **rollout.outcome_arrays(carry, final, converged, failed, n=n,
+                                         underpowered=self.experiment.underpowered(carry, n)),
                 "resets_total": np.asarray(carry.net_state.resets_total)[:n],
                 "error_trace_deg": np.concatenate(traces, 0) if traces else np.zeros((0, n)),
                 "resets_per_chunk": np.stack(resets, 0)}

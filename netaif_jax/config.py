@@ -249,7 +249,8 @@ class InitConfig(_Config):
       (`netaif export`). assignment, which stored network each env gets: "own_index" (env i
       the network of source env i mod the source's envs), "best_per_shape" (every env the
       lowest-final-error network of its handle shape), "best" (one network for all). A
-      controller file holds one network: every env gets it.
+      controller file holds one network: every env gets it. networks: the stored networks
+      (indices) the assignment picks from; empty: all.
     mode, what Algorithm 1 does after the start (resolve_init sets network.redraws and the
       essential test from it): "frozen" (no redraws: a fixed feedback controller), "online"
       (the rule as configured, as from random weights), "adaptive" (no threshold redraws;
@@ -278,6 +279,10 @@ class InitConfig(_Config):
     adaptive_patience: int = 10
     adaptive_shrink: float = 0.05
     adaptive_floor: float = 0.03
+    # The stored networks the assignment may pick from (indices into the trained run's envs;
+    # empty: all of them). A validation step that picked networks names them here
+    # (scripts/experiment3_select.py), so the run's config says which networks it deployed.
+    networks: Tuple[int, ...] = ()
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -291,6 +296,14 @@ class InitConfig(_Config):
         check_positive_int("init.adaptive_patience", self.adaptive_patience)
         check_range("init.adaptive_shrink", self.adaptive_shrink, -1.0, 1.0)
         check_range("init.adaptive_floor", self.adaptive_floor, 0.0)
+        if isinstance(self.networks, list):
+            object.__setattr__(self, "networks", tuple(self.networks))
+        if not isinstance(self.networks, tuple) or not all(
+                isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in self.networks):
+            fail("init.networks", self.networks, "must be a list of stored network indices (integers >= 0), "
+                 "or empty for all")
+        if self.networks and not self.path:
+            fail("init.networks", self.networks, "needs init.path: there are no stored networks to pick from")
         if not isinstance(self.source, dict):
             fail("init.source", self.source, "must be a mapping (filled in by the run)")
 

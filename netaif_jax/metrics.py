@@ -15,8 +15,10 @@ import numpy as np
 from envs.valve.config import SHAPES
 
 # Why an env that did not converge failed, from its traced state (classify_failures). Order is
-# priority: a blown-up env is "nan" whatever else happened, a lost grasp outranks spinning.
-FAILURE_CLASSES = ("converged", "grasp_lost", "spun", "stalled", "still_converging", "nan")
+# priority: a blown-up env is "nan" whatever else happened, an arm too weak to hold itself
+# ("underpowered", from its physics) outranks what it then did, a lost grasp outranks spinning.
+# New classes go at the end, so stored codes keep their meaning.
+FAILURE_CLASSES = ("converged", "grasp_lost", "spun", "stalled", "still_converging", "nan", "underpowered")
 SPUN_DEG = 90.0                   # |error| past this (or the target + 45 deg, if larger): spun away
 PROGRESS_WINDOW_FRACTION = 0.1    # "still converging": the error at least halved over the last
 STILL_CONVERGING_RATIO = 0.5      # tenth of the budget
@@ -149,10 +151,12 @@ def spun_threshold_deg(target_deg):
 
 
 def classify_failures(final_error_deg, converged, failed, grasp_lost_at, max_error_deg,
-                      window_error_deg, target_deg=45.0) -> np.ndarray:
+                      window_error_deg, target_deg=45.0, underpowered=None) -> np.ndarray:
     """Index into FAILURE_CLASSES per env (numpy [B] arrays in, int8 [B] out).
 
     nan: the physics blew up or an action was non-finite (the env froze itself);
+    underpowered: `underpowered` [B] (bool, optional) is set: the env's arm motors cannot hold
+    the arm against its own weight (envs.valve.scene.holding_strength), so no controller could;
     grasp_lost: the grip left the handle (Outcome.grasp_lost_at); spun: |error| passed
     spun_threshold_deg(target_deg) (a scalar or [B]); still_converging: the error at least
     halved over the progress window; stalled: everything else (grasp held, not spun, not
@@ -165,6 +169,8 @@ def classify_failures(final_error_deg, converged, failed, grasp_lost_at, max_err
     code[still] = FAILURE_CLASSES.index("still_converging")
     code[np.asarray(max_error_deg) > spun_threshold_deg(target_deg)] = FAILURE_CLASSES.index("spun")
     code[np.asarray(grasp_lost_at) >= 0] = FAILURE_CLASSES.index("grasp_lost")
+    if underpowered is not None:
+        code[np.asarray(underpowered, bool)] = FAILURE_CLASSES.index("underpowered")
     code[np.asarray(failed, bool)] = FAILURE_CLASSES.index("nan")
     code[np.asarray(converged, bool)] = FAILURE_CLASSES.index("converged")
     return code

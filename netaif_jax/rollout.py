@@ -137,6 +137,15 @@ class Experiment:
         """(batched mjx.Model, in_axes) for per-env keys [B, 2] and handle shapes [B]."""
         return self.env.randomize(model_keys, shape_ids)
 
+    def models_of(self, carry: "Carry"):
+        """(batched model, in_axes) of a carry's envs (what the chunk program steps)."""
+        return self.models(carry.model_keys, carry.shape_ids)
+
+    def underpowered(self, carry: "Carry", n: Optional[int] = None) -> np.ndarray:
+        """[n] bool: envs whose arm cannot hold itself up (randomization.underpowered)."""
+        from envs.valve import randomization
+        return randomization.underpowered(self.env, self.models_of(carry)[0])[:n]
+
     def params(self, key: jax.Array, template: network.NetworkParams) -> network.NetworkParams:
         """Batched params: the template's masks and numbers, one uniselector table per env [B, U]."""
         keys = jax.random.split(key, self.run.envs)
@@ -261,14 +270,16 @@ class Experiment:
 
 
 def outcome_arrays(carry: Carry, final_error_deg: np.ndarray, converged: np.ndarray,
-                   failed: np.ndarray, to_host=np.asarray, n: Optional[int] = None) -> dict:
+                   failed: np.ndarray, to_host=np.asarray, n: Optional[int] = None,
+                   underpowered: Optional[np.ndarray] = None) -> dict:
     """Per-env failure class (metrics.FAILURE_CLASSES index), grasp-lost iteration and max error
-    from a final carry, as numpy arrays of the first n envs (default all)."""
+    from a final carry, as numpy arrays of the first n envs (default all). underpowered [n]
+    (Experiment.underpowered), where given, names the envs whose arm cannot hold itself."""
     outcome = jax.tree_util.tree_map(lambda x: to_host(x)[:n], carry.outcome)
     target_deg = np.degrees(to_host(carry.env_state.info["target_angle_rad"])[:n])
     return {"failure_class": metrics.classify_failures(final_error_deg, converged, failed, outcome.grasp_lost_at,
                                                        outcome.max_error_deg, outcome.window_error_deg,
-                                                       target_deg),
+                                                       target_deg, underpowered),
             "grasp_lost_at": outcome.grasp_lost_at, "max_error_deg": outcome.max_error_deg}
 
 
@@ -338,7 +349,8 @@ def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] =
         "resets_total": to_host(carry.net_state.resets_total),
         "resets_per_chunk": np.stack(resets, axis=0) if resets else np.zeros((0, run.envs)),
         "failed": failed,
-        **outcome_arrays(carry, final_error, converged, failed, to_host),
+        **outcome_arrays(carry, final_error, converged, failed, to_host,
+                         underpowered=experiment.underpowered(carry)),
         "shape_id": to_host(info["shape_id"]),
         "error_trace_deg": np.concatenate(traces, axis=0) if traces else np.zeros((0, run.envs)),
         "wall_s": wall_s,

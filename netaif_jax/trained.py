@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import Dict, Optional
+from typing import Dict, Optional, Sequence
 
 import numpy as np
 
@@ -134,43 +134,59 @@ def check_compatible(trained: TrainedNetworks, run: RunConfig) -> None:
                  f"{trained.source['path']!r}): stored weights mean something else under another value")
 
 
-def assign(trained: TrainedNetworks, shape_ids: np.ndarray, assignment: str) -> np.ndarray:
+def assign(trained: TrainedNetworks, shape_ids: np.ndarray, assignment: str,
+           networks: Sequence[int] = ()) -> np.ndarray:
     """Index [B] of the stored network each env gets, for the envs' handle shapes [B].
 
     own_index: the k-th env of a shape gets the (k mod N_shape)-th stored network of that shape
     (a run laid out as its source, env i gets network i; networks of any shape, -1, serve every
     shape); best_per_shape: every env the lowest-final-error network of its shape (ties: the
-    lowest index); best: the lowest-final-error network. A controller file (N = 1) gives its
-    one network to every env."""
+    lowest index); best: the lowest-final-error network. `networks` (init.networks), where
+    given, are the only stored networks any of them picks from, in the order given. A
+    controller file (N = 1) gives its one network to every env."""
     shape_ids = np.asarray(shape_ids)
     n = trained.count
+    allowed = _allowed(trained, networks)
     if n == 1:
         return np.zeros(shape_ids.shape[0], np.int64)
     if assignment == "own_index":
         chosen = np.empty(shape_ids.shape[0], np.int64)
         for shape in np.unique(shape_ids):
-            candidates = _of_shape(trained, int(shape))
+            candidates = _of_shape(trained, int(shape), allowed)
             mine = np.nonzero(shape_ids == shape)[0]
             chosen[mine] = candidates[np.arange(mine.size) % candidates.size]
         return chosen
     if assignment == "best":
-        return np.full(shape_ids.shape[0], int(np.argmin(trained.final_error_deg)))
+        return np.full(shape_ids.shape[0], int(allowed[np.argmin(trained.final_error_deg[allowed])]))
     if assignment != "best_per_shape":
         fail("init.assignment", assignment, "allowed values are 'own_index', 'best_per_shape', 'best'")
     chosen = np.empty(shape_ids.shape[0], np.int64)
     for shape in np.unique(shape_ids):
-        candidates = _of_shape(trained, int(shape))
+        candidates = _of_shape(trained, int(shape), allowed)
         chosen[shape_ids == shape] = candidates[np.argmin(trained.final_error_deg[candidates])]
     return chosen
 
 
-def _of_shape(trained: TrainedNetworks, shape: int) -> np.ndarray:
-    """Indices of the stored networks trained on handle `shape` (or on any, -1)."""
-    candidates = np.nonzero((trained.shape_ids == shape) | (trained.shape_ids < 0))[0]
+def _allowed(trained: TrainedNetworks, networks: Sequence[int]) -> np.ndarray:
+    """The stored network indices an assignment may pick from: `networks`, or all."""
+    if not len(networks):
+        return np.arange(trained.count)
+    allowed = np.asarray(networks, np.int64)
+    if allowed.max() >= trained.count:
+        fail("init.networks", tuple(networks), f"must name stored networks 0..{trained.count - 1} of "
+             f"init.path {trained.source.get('path')!r}")
+    return allowed
+
+
+def _of_shape(trained: TrainedNetworks, shape: int, allowed: Optional[np.ndarray] = None) -> np.ndarray:
+    """Indices of the stored networks (among `allowed`, default all) trained on handle `shape`
+    (or on any, -1)."""
+    allowed = np.arange(trained.count) if allowed is None else allowed
+    candidates = allowed[(trained.shape_ids[allowed] == shape) | (trained.shape_ids[allowed] < 0)]
     if candidates.size == 0:
         raise ConfigError(f"config field 'init.path' = {trained.source.get('path')!r} is not allowed: its trained "
-                          f"networks hold no {SHAPES[shape]} handle; train on it (env.shape) or use "
-                          "init.assignment 'best'")
+                          f"networks{' in init.networks' if allowed.size < trained.count else ''} hold no "
+                          f"{SHAPES[shape]} handle; train on it (env.shape), name one, or use init.assignment 'best'")
     return candidates
 
 
@@ -195,7 +211,7 @@ def loader(run: RunConfig):
 
     def prepare_for(params_in_axes):
         def prepare(params, carry):
-            chosen = assign(networks, np.asarray(carry.shape_ids), run.init.assignment)
+            chosen = assign(networks, np.asarray(carry.shape_ids), run.init.assignment, run.init.networks)
             return apply(carry, params, params_in_axes, networks, chosen)
         return prepare
 

@@ -123,8 +123,8 @@ def pooled_markdown(stages) -> str:
 
 def markdown(stages) -> str:
     lines = ["| config | backend | target | case | shape | envs | converged [95% CI] | mean err | p95 err | accuracy | iters (median) "
-             "| grasp lost | spun | stalled | still conv. | nan |",
-             "| --- | --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "| grasp lost | spun | stalled | still conv. | nan | underpowered |",
+             "| --- | --- | --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for stage in stages:
         for r in stage["rows"]:
             f = r["failure_classes"]
@@ -140,7 +140,9 @@ def markdown(stages) -> str:
                 f"| {stage['label']} | {stage.get('backend', 'mjx')} | {r['target_deg']:g}° {r['direction']} | {case} | {r['shape']} | {r['envs']} "
                 f"| {100 * r['converged_fraction']:.1f}% [{100 * low:.1f}, {100 * high:.1f}] | {r['mean_error_deg']:.3f}° | {r['p95_error_deg']:.3f}° "
                 f"| {r['accuracy_pct']:.2f}% | {it} | {100 * f['grasp_lost']:.1f}% | {100 * f['spun']:.1f}% "
-                f"| {100 * f['stalled']:.1f}% | {100 * f['still_converging']:.1f}% | {100 * f['nan']:.1f}% |")
+                f"| {100 * f['stalled']:.1f}% | {100 * f['still_converging']:.1f}% | {100 * f['nan']:.1f}% "
+                # stage files written before the class existed have no "underpowered"
+                f"| {100 * f.get('underpowered', 0.0):.1f}% |")
     return "\n".join(lines) + "\n"
 
 

@@ -19,11 +19,11 @@ F = metrics.FAILURE_CLASSES
 native_only = pytest.mark.parametrize("turn_env", ["mujoco"], indirect=True)
 
 
-def classify(final, converged=False, failed=False, lost_at=-1, max_error=None, window=np.inf):
+def classify(final, converged=False, failed=False, lost_at=-1, max_error=None, window=np.inf, weak=None):
     one = lambda v: np.asarray([v])  # noqa: E731
     max_error = abs(final) if max_error is None else max_error
     return F[metrics.classify_failures(one(final), one(converged), one(failed), one(lost_at), one(max_error),
-                                       one(window))[0]]
+                                       one(window), underpowered=None if weak is None else one(weak))[0]]
 
 
 def test_each_class_on_constructed_numbers():
@@ -35,6 +35,12 @@ def test_each_class_on_constructed_numbers():
     assert classify(3.0, window=3.5) == "stalled"
     assert classify(3.0, window=8.0) == "still_converging"  # more than halved over the last tenth
     assert classify(3.0, failed=True, lost_at=10, max_error=200.0) == "nan"
+    # An arm too weak to hold itself is the cause, whatever it then did; not if it converged.
+    assert classify(45.0, window=45.0, weak=True) == "underpowered"
+    assert classify(10.0, lost_at=700, weak=True) == "underpowered"
+    assert classify(45.0, window=45.0, weak=False) == "stalled"
+    assert classify(0.1, converged=True, weak=True) == "converged"
+    assert classify(3.0, failed=True, weak=True) == "nan"
     # A 90 deg target starts 90 deg off: it has spun only 45 deg past its start.
     assert metrics.spun_threshold_deg(45.0) == 90.0 and metrics.spun_threshold_deg(90.0) == 135.0
     one = lambda v: np.asarray([v])  # noqa: E731
@@ -118,3 +124,52 @@ def test_converged_interval_is_wilson_and_bounds_a_perfect_record():
     low, high = metrics.converged_interval(0, 10)
     assert low == 0.0 and 0.27 < high < 0.28                # Wilson, not the normal [0, 0]
     assert all(np.isnan(metrics.converged_interval(0, 0)))
+
+
+def _held_sag_rad(strength: float, seconds: float = 1.0) -> float:
+    """How far (rad, largest arm joint) the arm sags from the grasp pose in `seconds` with its
+    servos commanding that pose, at motor strength `strength` (native MuJoCo, free of the valve)."""
+    import dataclasses
+    import mujoco
+    from envs.valve import scene
+    from envs.valve.config import ValveConfig
+    config = ValveConfig(shape="square")
+    config = dataclasses.replace(config, physics=dataclasses.replace(config.physics, motor_strength=strength))
+    model = scene.build_model(config)
+    data = mujoco.MjData(model)
+    index = scene.ids(model)
+    pose = scene.grasp_qpos(config)
+    data.qpos[index["arm_qpos"]] = pose
+    data.ctrl[index["arm_actuators"]] = pose
+    data.ctrl[index["finger_actuators"]] = config.scene.finger_open_m  # open: the handle does not hold the arm
+    data.qpos[index["finger_qpos"]] = config.scene.finger_open_m
+    for _ in range(int(seconds / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    return float(np.max(np.abs(data.qpos[index["arm_qpos"]] - pose)))
+
+
+def test_holding_strength_is_where_the_arm_stops_holding_itself():
+    """scene.holding_strength is a physical bound, not a fitted number: just above it the servos
+    hold the grasp pose, just below it the arm falls (and physics.motor_strength reaches the model)."""
+    from envs.valve import scene
+    from envs.valve.config import ValveConfig
+    bound = scene.holding_strength(ValveConfig())
+    assert 0.1 < bound < 0.3, bound
+    assert _held_sag_rad(1.0) < 0.01
+    assert _held_sag_rad(1.15 * bound) < 0.05
+    assert _held_sag_rad(0.85 * bound) > 0.3
+
+
+def test_underpowered_envs_are_named_in_a_real_run():
+    """Case B at deviation 0.9 on real models: the envs randomization.underpowered names are
+    exactly those whose drawn motor strength is below the bound."""
+    import jax
+    from envs.valve import randomization, scene
+    from envs.valve.config import ValveConfig
+    import envs
+    env = envs.make("valve", ValveConfig(shape="mixed", case="B", deviation=0.9, backend="mujoco"))
+    models, _ = env.randomize(jax.random.split(jax.random.PRNGKey(3), 256))
+    strength = randomization.property_values(env, models)["motor_strength"]
+    weak = randomization.underpowered(env, models)
+    assert np.array_equal(weak, strength < scene.holding_strength(env.config))
+    assert 0 < weak.sum() < 40   # U(0.1, 1.9) puts about 5% below 0.18

@@ -107,6 +107,20 @@ def test_assignments_pick_by_index_shape_and_error():
     assert list(trained.assign(networks, shapes, "best")) == [3] * 6
     with pytest.raises(ConfigError, match="no circle handle"):
         trained.assign(networks, np.asarray([2]), "best_per_shape")
+    # init.networks: only the named networks are candidates, in the order named.
+    assert list(trained.assign(networks, shapes, "best_per_shape", (0, 1))) == [0, 1, 0, 1, 0, 1]
+    assert list(trained.assign(networks, shapes, "own_index", (2, 0, 3))) == [2, 3, 0, 3, 2, 3]
+    assert list(trained.assign(networks, shapes, "best", (0, 2))) == [2] * 6
+    with pytest.raises(ConfigError, match="init.networks"):
+        trained.assign(networks, shapes, "best_per_shape", (0, 9))
+    with pytest.raises(ConfigError, match="in init.networks hold no triangle"):
+        trained.assign(networks, shapes, "best_per_shape", (0, 2))
+    config = RunConfig().replace(**{"init.path": "x", "init.networks": [2, 3]})
+    assert config.init.networks == (2, 3) and RunConfig.from_json(config.to_json()) == config
+    with pytest.raises(ConfigError, match="init.networks"):
+        RunConfig().replace(**{"init.path": "x", "init.networks": [-1]})
+    with pytest.raises(ConfigError, match="needs init.path"):
+        RunConfig().replace(**{"init.networks": [1]})
 
 
 def test_bad_trained_starts_fail_before_compiling_and_name_the_field(source, tmp_path):

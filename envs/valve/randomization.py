@@ -152,3 +152,10 @@ def property_values(env, models) -> dict:
         "motor_strength": np.asarray(models.actuator_forcerange[:, ix["arm_actuators"][0], 1])
         / scene.TORQUE_LIMITS_NM[0],
     }
+
+
+def underpowered(env, models) -> np.ndarray:
+    """[B] bool: the env's arm motors are too weak to hold the arm against its own weight (motor
+    strength below scene.holding_strength, about 0.18): under cases A and B at deviation 0.9
+    about 5% of envs draw such an arm, and no controller can reach the handle with it."""
+    return property_values(env, models)["motor_strength"] < scene.holding_strength(env.config)

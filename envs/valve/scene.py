@@ -11,6 +11,7 @@ ones far away per environment (geom_pos), so one compiled model serves a mixed b
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from typing import Dict, Tuple
@@ -134,9 +135,13 @@ def build_mjcf(config: ValveConfig, native: bool = False) -> str:
 
     vx, vy, vz = s.valve_pos_m
     handle_z = STEM_LENGTH_M
+    # physics.motor_strength scales the arm's servo gains and torque limits together, as the
+    # randomization cases do per env (1.0 writes the same numbers as before it was read here).
+    m = p.motor_strength
     actuators = "\n".join(
-        f'    <position name="act_{j}" joint="{j}" kp="{ARM_KP}" kv="{ARM_KV}" '
-        f'forcerange="{-t} {t}" ctrlrange="{lo} {hi}"/>'
+        f'    <position name="act_{j}" joint="{j}" kp="{ARM_KP * m if m != 1.0 else ARM_KP}" '
+        f'kv="{ARM_KV * m if m != 1.0 else ARM_KV}" '
+        f'forcerange="{-t * m} {t * m}" ctrlrange="{lo} {hi}"/>'
         for j, t, (lo, hi) in zip(ARM_JOINTS, TORQUE_LIMITS_NM, JOINT_RANGES))
     actuators += "\n" + "\n".join(
         f'    <position name="act_{j}" joint="{j}" kp="{s.gripper_kp}" kv="20" '
@@ -293,3 +298,33 @@ def grasp_qpos(config: ValveConfig) -> np.ndarray:
 
 def home_qpos() -> np.ndarray:
     return np.array(HOME_QPOS)
+
+
+@functools.lru_cache(maxsize=32)
+def _holding_strength_cached(mjcf: str, poses: Tuple[Tuple[float, ...], ...]) -> float:
+    import mujoco
+    model = _compile(mjcf)
+    data = mujoco.MjData(model)
+    index = ids(model)
+    limits = model.actuator_forcerange[index["arm_actuators"], 1]
+    need = 0.0
+    for pose in poses:
+        mujoco.mj_resetData(model, data)
+        data.qpos[index["arm_qpos"]] = pose
+        mujoco.mj_forward(model, data)   # at rest: qfrc_bias is the arm's own weight
+        need = max(need, float(np.max(np.abs(data.qfrc_bias[index["arm_qvel"]]) / limits)))
+    return need
+
+
+def holding_strength(config: ValveConfig) -> float:
+    """The smallest arm motor strength (randomization's factor: torque limits x s) that holds the
+    arm still against its own weight at both the home pose and the grasp pose: max over the six
+    joints of |gravity torque| / torque limit (about 0.18 for the default scene: joint 3 at the
+    grasp). Below it no controller can lift the arm to the handle, so an env there fails for
+    physical reasons (metrics' "underpowered"); just above it the arm has almost no torque left
+    to move with. Ignores the servo's velocity term, so it is a necessary condition, not enough.
+    """
+    default = dataclasses.replace(config, physics=dataclasses.replace(config.physics, motor_strength=1.0))
+    poses = (tuple(HOME_QPOS),) + tuple(tuple(grasp_qpos(dataclasses.replace(default, shape=shape)))
+                                        for shape in SHAPES)
+    return _holding_strength_cached(build_mjcf(default), poses)
