@@ -374,17 +374,21 @@ def trained_method_name(mode: str) -> str:
     return f"NetAIF trained ({mode})"
 
 
-def trained_base(base: RunConfig, trained: str, mode: str) -> RunConfig:
-    """NetAIF's base config started from the trained networks at `trained` in `mode`."""
+def trained_base(base: RunConfig, trained: str, mode: str, networks: Sequence[int] = ()) -> RunConfig:
+    """NetAIF's base config started from the trained networks at `trained` in `mode` (among
+    `networks`, init.networks, where given: a validation's choice)."""
     from netaif_jax.config import resolve_init
-    return resolve_init(base.replace(**{"init.path": os.path.abspath(trained), "init.mode": mode}))
+    return resolve_init(base.replace(**{"init.path": os.path.abspath(trained), "init.mode": mode,
+                                        "init.networks": tuple(networks)}))
 
 
 def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str], out_dir: str,
-            log=None, trained: Optional[str] = None, trained_modes: Sequence[str] = ()) -> dict:
+            log=None, trained: Optional[str] = None, trained_modes: Sequence[str] = (),
+            trained_networks: Sequence[int] = ()) -> dict:
     """Runs every experiment and returns what the report needs (also stored under out_dir).
     trained: a run folder of trained networks (RunConfig.init.path); each of trained_modes adds
-    the trained-controller protocol in that mode as a method of its own (Experiment 3)."""
+    the trained-controller protocol in that mode as a method of its own (Experiment 3), its
+    networks picked among trained_networks (init.networks) where given."""
     import jax
     import pandas as pd
     from netaif_jax import metrics
@@ -474,7 +478,7 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     # The trained-controller protocol: the same rows, each env starting from its stored network.
     for mode in trained_modes if trained else ():
         name = trained_method_name(mode)
-        grid = NetaifGrid(cfg, trained_base(base, trained, mode), batch_envs, log)
+        grid = NetaifGrid(cfg, trained_base(base, trained, mode, trained_networks), batch_envs, log)
         fingerprint = hashlib.sha256(json.dumps(grid.trained.source, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
         def trained_rows(rows, round_no, grid=grid, name=name):
@@ -590,7 +594,7 @@ def config_hash(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[s
 
 def reproduce(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str], out: str,
               netaif_config: Optional[str] = None, trained: Optional[str] = None,
-              trained_modes: Sequence[str] = ("frozen", "adaptive")) -> str:
+              trained_modes: Sequence[str] = ("frozen", "adaptive"), trained_networks: Sequence[int] = ()) -> str:
     """Runs (or resumes) a whole reproduction into `out` and writes its report; returns the
     report's summary text. base: NetAIF's resolved RunConfig (backend resolved: the report
     names the physics that ran); baseline_dirs: `netaif baseline ... --out DIR` folders;
@@ -607,6 +611,7 @@ def reproduce(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str
         from envs.config_util import check_choice
         for mode in trained_modes:
             check_choice("trained_modes", mode, ("frozen", "adaptive", "online"))
+        trained_base(base, trained, trained_modes[0] if trained_modes else "frozen", trained_networks)  # fails early
         if not os.path.exists(trained):
             raise ConfigError(f"config field 'trained' = {trained!r} is not allowed: needs a run folder with "
                               "checkpoints (netaif run --checkpoint-every) or a controller file")
@@ -617,11 +622,13 @@ def reproduce(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str
     resolved = {"reproduce": cfg.to_dict(), "netaif": base.to_dict(), "baselines": baseline_dirs,
                 "trained": os.path.abspath(trained) if trained else None,
                 "trained_modes": list(trained_modes) if trained else [],
+                "trained_networks": list(trained_networks) if trained else [],
                 "hash": config_hash(cfg, base, baseline_dirs)}
     with open(os.path.join(out, "config.json"), "w") as f:
         json.dump(resolved, f, indent=2, sort_keys=True)
     from experiments import report
-    measured = run_all(cfg, base, baseline_dirs, out, trained=trained, trained_modes=trained_modes if trained else ())
+    measured = run_all(cfg, base, baseline_dirs, out, trained=trained, trained_modes=trained_modes if trained else (),
+                       trained_networks=trained_networks)
     measured["netaif_config"] = netaif_config  # the report names where NetAIF's options came from
     with open(os.path.join(out, "config.json"), "w") as f:
         resolved["netaif_batch_run"] = measured["run_config"].to_dict()

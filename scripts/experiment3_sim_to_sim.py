@@ -4,10 +4,10 @@
         --out docs/robustness/experiment3/sim_to_sim
 
 One controller file per handle shape is exported from the trained run (`netaif export
---mode frozen`, the network that init.assignment "best_per_shape" deploys: the same networks
-the JAX path's best_per_shape rows run), then each runs `--episodes` native episodes per shape
-and row (envs/valve/native.py: valve motion, sensor noise and filters in NumPy; evaluation
-seeds from `--first-seed`). Each row is written to OUT/ROW.json as it finishes; a rerun skips
+--mode frozen`, the network that init.assignment "best_per_shape" deploys, among --networks
+where given: the same networks the JAX path's rows run), then each runs `--episodes` native
+episodes per shape and row (envs/valve/native.py: valve motion, sensor noise and filters in
+NumPy; evaluation seeds from `--first-seed`). Each row is written to OUT/ROW.json as it finishes; a rerun skips
 finished rows. OUT/summary.md pools the shapes: accuracy (the paper's formula), its 95%
 interval (bootstrap over episodes), converged share with its Wilson interval.
 """
@@ -54,6 +54,9 @@ def main() -> int:
     parser.add_argument("--law-set", dest="law_set", action="append", default=[], metavar="FIELD=VALUE",
                         help="control_law fields of the exported files (e.g. filter case C's law)")
     parser.add_argument("--tag", default="", help="a name for this law in the file names")
+    parser.add_argument("--networks", default="", metavar="I,J,K",
+                        help="init.networks: the stored networks to pick from (e.g. a validation's choice, "
+                             "scripts/experiment3_select.py); default all")
     parser.add_argument("--episodes", type=int, default=32, help="per shape and row")
     parser.add_argument("--iterations", type=int, default=2000)
     parser.add_argument("--first-seed", dest="first_seed", type=int, default=0)
@@ -74,7 +77,8 @@ def main() -> int:
         if not os.path.exists(path):
             from netaif_jax import api, trained
             networks = trained.load(args.trained)
-            index = int(trained.assign(networks, np.asarray([shape_id]), "best_per_shape")[0])
+            allowed = tuple(int(i) for i in args.networks.split(",") if i.strip())
+            index = int(trained.assign(networks, np.asarray([shape_id]), "best_per_shape", allowed)[0])
             from envs.config_util import parse_value
             law = {k: parse_value(v) for k, _, v in (a.partition("=") for a in args.law_set)}
             api.export_controller(args.trained, path, env_index=index, mode=args.mode, control_law=law)

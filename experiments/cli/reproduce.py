@@ -26,7 +26,8 @@ def cmd_reproduce(args) -> int:
         base = base.replace(**{"env.backend": args.backend})
     base = resolve_backend(base)  # the report names the physics that ran, and the resume hash holds it
     print(reproduce.reproduce(cfg, base, args.baselines or [], args.out, netaif_config=args.netaif_config,
-                              trained=args.trained, trained_modes=args.trained_modes))
+                              trained=args.trained, trained_modes=args.trained_modes,
+                              trained_networks=args.trained_networks))
     return 0
 
 
@@ -45,6 +46,9 @@ def add_commands(sub) -> None:
                         "protocol (Experiment 3) as methods of their own")
     p.add_argument("--trained-modes", dest="trained_modes", nargs="*", default=["frozen", "adaptive"],
                    help="the trained protocol's modes to run (frozen, adaptive, online)")
+    p.add_argument("--trained-networks", dest="trained_networks", type=int, nargs="*", default=[], metavar="I",
+                   help="the stored networks the trained protocol deploys from (init.networks; e.g. the "
+                        "choice of scripts/experiment3_select.py); default all, by init.assignment")
     p.add_argument("--seeds", type=int, default=0, help="envs per shape and grid point (overrides the preset)")
     p.add_argument("--iterations", type=int, default=0, help="iterations per run (overrides the preset)")
     p.add_argument("--time-budget", dest="time_budget", type=float, default=0.0,
