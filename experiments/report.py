@@ -322,7 +322,7 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
     # Table 8
     deploy = measured["deploy"]["networks"]
     md += ["## Table 8: per-cycle planning time (NumPy deployment runtime, one pinned CPU core)", "",
-           f"`scripts/bench_deploy.py --steps {cfg.deploy_steps} --repeats {cfg.deploy_repeats}` "
+           f"`scripts/benchmarks/bench_deploy.py --steps {cfg.deploy_steps} --repeats {cfg.deploy_repeats}` "
            f"(CPU: {measured['deploy'].get('cpu', '?')}); paper: {PAPER_T8['mean']} ms mean on an i9-9880H. "
            "'controller' = control law + network per step.", "",
            "| statistic (ms) | paper | paper-size network (controller) | paper-size network (network only) | "

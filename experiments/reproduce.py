@@ -532,7 +532,7 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
 
 
 def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log, store: Optional[StageStore] = None) -> dict:
-    """Table 8: scripts/bench_deploy.py in its own process (it pins itself to one core)."""
+    """Table 8: scripts/benchmarks/bench_deploy.py in its own process (it pins itself to one core)."""
     import subprocess
     script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "bench_deploy.py")
     path = os.path.join(out_dir, "bench_deploy.json")
@@ -547,7 +547,7 @@ def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log, store: Optional[St
     done = subprocess.run([sys.executable, script, "--steps", str(cfg.deploy_steps), "--repeats",
                            str(cfg.deploy_repeats), "--out", path], capture_output=True, text=True, env=env)
     if done.returncode != 0:
-        raise RuntimeError(f"scripts/bench_deploy.py failed:\n{done.stderr[-2000:]}")
+        raise RuntimeError(f"scripts/benchmarks/bench_deploy.py failed:\n{done.stderr[-2000:]}")
     log(f"deployment timing ({cfg.deploy_steps} steps x {cfg.deploy_repeats}) in {time.perf_counter() - start:.0f} s")
     with open(path) as f:
         result = json.load(f)

@@ -2,6 +2,12 @@
 
     python scripts/bench.py --sizes 1024 4096 16384 65536 --time-budget-s 540   # one GPU
     python scripts/bench.py --quick                                            # CPU check
+    python scripts/bench.py list                                               # the single benchmarks
+    python scripts/bench.py NAME [ARGS ...]     # one of them, e.g. `netaif --envs 4096 --out b.json`
+
+The one entry point of every benchmark: the single ones live in scripts/benchmarks/
+(bench_NAME.py; `list` prints each one's first docstring line), the device machine's scripts
+in scripts/gpu/.
 
 Each batch size runs in its own process (so ratios are measured in one process and a
 64k-env out-of-memory cannot take the rest down): bare vmapped mjx.step (the ceiling), the
@@ -30,8 +36,9 @@ import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BENCHMARKS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "benchmarks")
 sys.path.insert(0, ROOT)
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, BENCHMARKS)
 
 from bench_netaif import PROGRAMS  # noqa: E402  (the loop row's programs)
 from envs.valve.config import DEFAULT_PHYSICS_PRESET, PHYSICS_PRESETS  # noqa: E402
@@ -119,7 +126,7 @@ def bench_deploy(quick: bool) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "deploy.json")
         steps, repeats = (100, 1) if quick else (1000, 3)
-        subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "bench_deploy.py"), "--steps", str(steps),
+        subprocess.run([sys.executable, os.path.join(BENCHMARKS, "bench_deploy.py"), "--steps", str(steps),
                         "--repeats", str(repeats), "--out", out], check=True, capture_output=True, cwd=ROOT)
         with open(out) as f:
             return json.load(f)
@@ -281,7 +288,7 @@ def main(argv=None) -> int:
     parser.add_argument("--only", nargs="+", choices=PARTS, default=list(PARTS))
     parser.add_argument("--which", nargs="+", default=["bare", "env", "law", "netaif", "replay"],
                         choices=PROGRAMS,
-                        help="programs of each loop row (scripts/bench_netaif.py's docstring says what each is)")
+                        help="programs of each loop row (scripts/benchmarks/bench_netaif.py's docstring says what each is)")
     parser.add_argument("--presets", nargs="+", default=list(dict.fromkeys([DEFAULT_PHYSICS_PRESET, *PHYSICS_PRESETS])),
                         choices=list(PHYSICS_PRESETS),
                         help="physics presets to time at each size, in one process (the first is the baseline "
@@ -409,5 +416,30 @@ def merge(reports: list, commit: str = None) -> dict:
     return merged
 
 
+def single_benchmarks() -> dict:
+    """name -> path of every scripts/benchmarks/bench_NAME.py."""
+    return {name[len("bench_"):-len(".py")]: os.path.join(BENCHMARKS, name)
+            for name in sorted(os.listdir(BENCHMARKS)) if name.startswith("bench_") and name.endswith(".py")}
+
+
+def dispatch(argv) -> int:
+    """`list`, or run the single benchmark NAME with the rest of the arguments (as its own
+    __main__, so it parses them itself)."""
+    import runpy
+    found = single_benchmarks()
+    if argv[0] == "list":
+        import ast
+        for name, path in found.items():
+            with open(path) as f:
+                doc = ast.get_docstring(ast.parse(f.read())) or ""
+            print(f"{name:<14} {doc.splitlines()[0] if doc else ''}")
+        return 0
+    sys.argv = [found[argv[0]]] + list(argv[1:])
+    runpy.run_path(found[argv[0]], run_name="__main__")
+    return 0
+
+
 if __name__ == "__main__":
+    if len(sys.argv) > 1 and (sys.argv[1] == "list" or sys.argv[1] in single_benchmarks()):
+        sys.exit(dispatch(sys.argv[1:]))
     sys.exit(main())

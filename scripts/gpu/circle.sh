@@ -8,10 +8,10 @@
 # Everything lands in $OUT/circle.tgz (and the small text results beside it), also when a stage
 # is cut by its time limit. From the repository root on the device machine, .whl carried:
 #
-#   bash scripts/gpu_circle.sh                  # the two VARIANTS below, SEEDS=1024
-#   VARIANTS="capsule=env.scene.circle_geom=capsule" SEEDS=256 LIMIT_S=240 bash scripts/gpu_circle.sh
+#   bash scripts/gpu/circle.sh                  # the two VARIANTS below, SEEDS=1024
+#   VARIANTS="capsule=env.scene.circle_geom=capsule" SEEDS=256 LIMIT_S=240 bash scripts/gpu/circle.sh
 set -u
-source scripts/gpu_setup.sh
+source scripts/gpu/setup.sh
 export NETAIF_JAX_CACHE=${NETAIF_JAX_CACHE:-/tmp/xla}
 OUT=${OUT:-runs/gpu_circle}
 mkdir -p "$OUT/table4"

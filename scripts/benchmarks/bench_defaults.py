@@ -1,7 +1,7 @@
 """NetAIF loop speed of the library defaults against another config, in one process (native on
 a CPU), alternating the two so machine noise falls on both.
 
-    python scripts/bench_defaults.py --before docs/reliability/defaults_before_issue24.json \
+    python scripts/benchmarks/bench_defaults.py --before docs/reliability/defaults_before_issue24.json \
         [--envs 1024 --iterations 400 --repeats 2]
 
 Prints control steps/s (envs x iterations / wall, compile excluded) per repeat and the ratio
@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 
 def main() -> int:

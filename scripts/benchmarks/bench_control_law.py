@@ -1,6 +1,6 @@
 """Same process, CPU or GPU: the NetAIF turn control law with jnp.linalg.solve vs control_laws.spd_solve.
 
-    python scripts/bench_control_law.py   (64 envs; prints both timings and their ratio)
+    python scripts/benchmarks/bench_control_law.py   (64 envs; prints both timings and their ratio)
 """
 import time, jax, jax.numpy as jnp, numpy as np
 import envs

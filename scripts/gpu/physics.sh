@@ -2,16 +2,16 @@
 # Issue 17 on one GPU, in resumable stages (each writes its results as it finishes; rerunning
 # skips finished ones). Run from the repository root on the device machine:
 #
-#   bash scripts/gpu_physics.sh pick      # solver candidates on tuning seeds (100000+): NetAIF
+#   bash scripts/gpu/physics.sh pick      # solver candidates on tuning seeds (100000+): NetAIF
 #                                         # converged / grasp lost per shape, default and case C
-#   bash scripts/gpu_physics.sh choose    # the fastest preset within 4 points of legacy everywhere
-#   bash scripts/gpu_physics.sh levers    # bare-physics cost of each lever (bench_physics.py)
-#   bash scripts/gpu_physics.sh bench     # bench.py: NetAIF loop per preset at 4k / 16k / 64k envs
-#   bash scripts/gpu_physics.sh table4    # the full Table 4 grid under the default preset, timed
+#   bash scripts/gpu/physics.sh choose    # the fastest preset within 4 points of legacy everywhere
+#   bash scripts/gpu/physics.sh levers    # bare-physics cost of each lever (bench_physics.py)
+#   bash scripts/gpu/physics.sh bench     # bench.py: NetAIF loop per preset at 4k / 16k / 64k envs
+#   bash scripts/gpu/physics.sh table4    # the full Table 4 grid under the default preset, timed
 #
 # Results go to $OUT (the device call's output folder) or ./runs/gpu_physics.
 set -u
-source scripts/gpu_setup.sh
+source scripts/gpu/setup.sh
 export NETAIF_JAX_CACHE=${NETAIF_JAX_CACHE:-/tmp/xla}
 OUT=${OUT:-runs/gpu_physics}
 mkdir -p "$OUT/pick" "$OUT/table4"
@@ -27,7 +27,7 @@ case "${1:-}" in
       grep -v "it/s" "$OUT/pick_$label.log" | grep "^| $label\|wall" | cut -c1-150
     done ;;
   levers)
-    python3 scripts/bench_physics.py --envs "${ENVS:-16384}" --steps 100 --out "$OUT/levers.json" | grep -v '^{' ;;
+    python3 scripts/benchmarks/bench_physics.py --envs "${ENVS:-16384}" --steps 100 --out "$OUT/levers.json" | grep -v '^{' ;;
   choose)
     # The pre-registered rule: the fastest preset whose NetAIF converged share is within 4 points
     # of legacy's in every (case, shape) cell of the pick stage (tuning seeds); prints its name.
@@ -58,5 +58,5 @@ PY
     python3 scripts/reliability.py --label "${LABEL:-defaults}" --stage "table4=default,A:0.75,B:0.75,C:0.75:1024" \
       ${SET:+--set "$SET"} --out "$OUT/table4" > "$OUT/table4_${LABEL:-defaults}.log" 2>&1
     grep -v "it/s" "$OUT/table4_${LABEL:-defaults}.log" | tail -16 ;;
-  *) echo "usage: bash scripts/gpu_physics.sh pick|choose|levers|bench|table4" >&2; exit 2 ;;
+  *) echo "usage: bash scripts/gpu/physics.sh pick|choose|levers|bench|table4" >&2; exit 2 ;;
 esac

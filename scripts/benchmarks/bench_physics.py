@@ -1,7 +1,7 @@
 """What each physics lever costs: bare vmapped `mjx.step` of the valve scene, one process.
 
-    python scripts/bench_physics.py --envs 16384 --steps 100 --out docs/physics/levers.json
-    python scripts/bench_physics.py --envs 8 --steps 4 --out /tmp/levers.json      # CPU check
+    python scripts/benchmarks/bench_physics.py --envs 16384 --steps 100 --out docs/physics/levers.json
+    python scripts/benchmarks/bench_physics.py --envs 8 --steps 4 --out /tmp/levers.json      # CPU check
 
 Every variant is a set of `ValveConfig` overrides (dotted keys, e.g. "scene.solver_iterations")
 on the square handle, starting grasped. Each runs two command streams through one compiled
@@ -23,7 +23,7 @@ import os
 import sys
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, ROOT)
 
 from netaif_jax import runtime  # noqa: E402

@@ -3,7 +3,7 @@
 # CPUs (native backend, 2 cores each, as on the dev machine), and PPO on MJX on its GPU.
 # Two grids; the CPU one holds both specs' labels in one folder each.
 set -u
-source scripts/gpu_setup.sh > /dev/null
+source scripts/gpu/setup.sh > /dev/null
 export NETAIF_JAX_CACHE=/tmp/xla
 limit=${1:-480}
 run_cpu() {  # spec label seed core-index

@@ -1,7 +1,7 @@
 """CPU start-up of a NetAIF run: where the time goes, and what XLA CPU flags change.
 
-    python scripts/bench_cpu_start.py phases                 # one process, warm or cold cache
-    python scripts/bench_cpu_start.py flags --out flags.json # one fresh process per XLA_FLAGS
+    python scripts/benchmarks/bench_cpu_start.py phases                 # one process, warm or cold cache
+    python scripts/benchmarks/bench_cpu_start.py flags --out flags.json # one fresh process per XLA_FLAGS
 
 phases: times each step of rollout.Experiment.compile separately (imports, Experiment(),
 tracing/lowering init, compiling it, tracing/lowering the chunk program, compiling it, one
@@ -20,7 +20,7 @@ import subprocess
 import sys
 import time
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 sys.path.insert(0, ROOT)
 
 VARIANTS = ("", "--xla_llvm_disable_expensive_passes=true", "--xla_cpu_multi_thread_eigen=false",

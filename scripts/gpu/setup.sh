@@ -7,7 +7,7 @@
 #     --platform manylinux2014_x86_64 -d .whl mujoco==4.1.0 mujoco-core==4.1.0 mujoco-studio==4.1.0 \
 #     mujoco-studio-wasm==4.1.0 mujoco-mjx==4.1.0 brax==0.14.2 jaxopt ml-collections tensorboardx trimesh \
 #     glfw pyopengl websockets flask flask-cors optuna alembic colorlog sqlalchemy mako
-# and pass carry=[".whl"] to the device call. Usage there:  source scripts/gpu_setup.sh && python3 ...
+# and pass carry=[".whl"] to the device call. Usage there:  source scripts/gpu/setup.sh && python3 ...
 [ -d /tmp/site/mujoco ] || python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
   .whl/mujoco*.whl .whl/glfw*.whl .whl/pyopengl*.whl .whl/websockets*.whl .whl/brax*.whl \
   .whl/jaxopt*.whl .whl/ml_collections*.whl .whl/tensorboardx*.whl .whl/trimesh*.whl .whl/optuna*.whl \

@@ -2,9 +2,9 @@
 # Issue 15's GPU call: the reliability sweep, then the Table 4 grid (1,024 seeds per shape and
 # case) of its best configuration and of the earlier sweep's best, on evaluation seeds 0+.
 # Every stage has its own time limit and writes into $OUT as it finishes, so a cut call still
-# returns what it finished. Usage on the device machine:  bash scripts/gpu_reliability.sh TRIALS
+# returns what it finished. Usage on the device machine:  bash scripts/gpu/reliability.sh TRIALS
 set -u
-source scripts/gpu_setup.sh
+source scripts/gpu/setup.sh
 export NETAIF_JAX_CACHE=/tmp/xla
 trials=${1:-64}
 mkdir -p "$OUT/rel"

@@ -1,6 +1,6 @@
 """NetAIF control steps per second on each physics backend, in one process, at several batch sizes.
 
-    python scripts/bench_backends.py --sizes 64 1024 4096 --iterations 10 --out docs/backends/bench_cpu.json
+    python scripts/benchmarks/bench_backends.py --sizes 64 1024 4096 --iterations 10 --out docs/backends/bench_cpu.json
 
 For every size, each backend compiles the NetAIF loop (rollout.Experiment: control law,
 network and env, the library defaults, mixed shapes) and then runs the same first
@@ -21,7 +21,7 @@ import platform
 import sys
 import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 
 def measure(backend: str, envs: int, iterations: int) -> dict:

@@ -4,9 +4,9 @@
 # deviation 0.9; 512 seeds), then a "before" configuration on the same Table 4 grid and seeds.
 # The stages are the native evaluation's (docs/reliability/README.md), so the two backends sit
 # side by side. Each stage is time-limited and written into $OUT as it finishes.
-#   bash scripts/gpu_reliability_eval.sh [CANDIDATE.json [BEFORE.json]]
+#   bash scripts/gpu/reliability_eval.sh [CANDIDATE.json [BEFORE.json]]
 set -u
-source scripts/gpu_setup.sh
+source scripts/gpu/setup.sh
 export NETAIF_JAX_CACHE=/tmp/xla
 candidate=${1:-docs/reliability/defaults_round2.json}
 before=${2:-docs/reliability/defaults_before_issue24.json}

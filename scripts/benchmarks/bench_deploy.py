@@ -10,7 +10,7 @@ native-MuJoCo episode:
   physics   one mj_step of the valve scene, for scale.
 Also the default 21-node network, and the file sizes beside Table 7's 16,304 bytes.
 
-    python scripts/bench_deploy.py --out docs/bench_deploy_cpu.json
+    python scripts/benchmarks/bench_deploy.py --out docs/bench_deploy_cpu.json
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 
 PAPER = {"mean_ms": 4.53, "sd_ms": 2.09, "median_ms": 5.38, "p25_ms": 2.75, "p75_ms": 6.21,
          "bytes": 16304, "nodes": 332, "connections": 1872, "cpu": "Intel Core i9-9880H 2.4 GHz (Table 8)"}

@@ -1,6 +1,6 @@
 """Env steps per second against a bare vmapped `mjx.step` of the same model, in one run.
 
-    python scripts/bench_env.py --envs 4096 16384 --iterations 200 --out bench_env.json
+    python scripts/benchmarks/bench_env.py --envs 4096 16384 --iterations 200 --out bench_env.json
 
 The bare and env programs (and their timing) are bench_netaif.py's; this entry point runs
 just those two, prints both throughputs and their ratio.

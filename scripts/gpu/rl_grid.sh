@@ -5,13 +5,13 @@
 # settings as `netaif rl-grid` here. Runs train in segments, so a run cut by the time limit
 # keeps its finished segments. With GPU_SPEC, that grid runs at the same time on the GPU (MJX;
 # JAX on the GPU) on the cores left over. Everything comes back as $OUT/grid.tgz.
-#   [JOBS="label:seed ..."] bash scripts/gpu_rl_grid.sh SPEC.json [LIMIT_S] [GPU_SPEC.json]
+#   [JOBS="label:seed ..."] bash scripts/gpu/rl_grid.sh SPEC.json [LIMIT_S] [GPU_SPEC.json]
 # JOBS: the (label, training seed) pairs to run, one process each (default: every label, all seeds);
 # FIRST_CORE (default 0): the first core of the first pair, to share the host with another job.
 # JOBS=none runs only GPU_SPEC, e.g. PPO on MJX beside the CPU runs:
-#   JOBS=none bash scripts/gpu_rl_grid.sh baselines/specs/experiment2.json 540 baselines/specs/experiment2_gpu.json
+#   JOBS=none bash scripts/gpu/rl_grid.sh baselines/specs/experiment2.json 540 baselines/specs/experiment2_gpu.json
 set -u
-source scripts/gpu_setup.sh > /dev/null
+source scripts/gpu/setup.sh > /dev/null
 export NETAIF_JAX_CACHE=/tmp/xla
 spec=$1; limit=${2:-480}; gpu_spec=${3:-}; grid="$OUT/grid"
 mkdir -p "$grid"

@@ -1,6 +1,6 @@
 """Throughput of the NetAIF loop against the bare env and bare MJX physics, in one process.
 
-    python scripts/bench_netaif.py --envs 4096 16384 --iterations 200 --out bench.json
+    python scripts/benchmarks/bench_netaif.py --envs 4096 16384 --iterations 200 --out bench.json
 
 For each batch size, three compiled programs over the same per-env models and start state:
   bare:    vmapped mjx.step, n_substeps per control step (the physical ceiling);
@@ -28,7 +28,7 @@ import os
 import sys
 import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 from netaif_jax import runtime  # noqa: E402
 
