@@ -100,7 +100,12 @@ class NetworkConfig(_Config):
     essential_interval: int = 20
     essential_shrink: float = 0.052009261874424006
     essential_floor: float = 0.003           # errors below this count as fine (control-law units)
-    essential_patience: int = 1              # failed tests in a row before a redraw
+    # 5 failed interval tests in a row before a redraw (was 1), chosen by issue 40's search on
+    # tuning seeds (docs/reliability/README.md, "The full task at deviation 0.9"): a slipping
+    # circle at a tenth of its friction makes progress in fits, and redrawing its wrist at the
+    # first slow interval left 19% of 80-degree full-task circles unconverged. The every-iteration
+    # growth bound, which keeps grasps, still redraws at once.
+    essential_patience: int = 5              # failed tests in a row before a redraw
     essential_growth: float = 0.02           # every-iteration bound on error growth (0: off)
     # Cap on the progress the interval test asks for (control-law units per essential_interval;
     # 0: none): a channel passes once |error| fell by min(essential_shrink x reference, this).
