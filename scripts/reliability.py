@@ -98,26 +98,30 @@ def stage_rows(result, rows, default_target_deg, default_direction):
 
 def pooled_markdown(stages) -> str:
     """One row per configuration and cell, pooled over shapes: envs, accuracy (the paper's formula
-    over the cell's envs, Tables 5-6's criterion), converged share and the largest failure class."""
-    lines = ["| config | stage | cell | envs | accuracy | converged | largest failure |",
-             "| --- | --- | --- | ---: | ---: | ---: | --- |"]
+    over the cell's envs, Tables 5-6's criterion), converged share, the converged share of the envs
+    whose arm can hold itself up (leaving out the "underpowered" class, a physical limit:
+    envs.valve.scene.holding_strength) and the largest failure class."""
+    lines = ["| config | stage | cell | envs | accuracy | converged | converged, arm able to hold itself | largest failure |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: | --- |"]
     for stage in stages:
         cells = {}
+        several_targets = len({(r["target_deg"], r["direction"]) for r in stage["rows"]}) > 1
         for r in stage["rows"]:
             name = f"{r['test']} {r['test_value']:g}" if r.get("test") else (
                 r["case"] if r["case"] == "default" else f"{r['case']} {r['deviation']:g}")
-            if r["target_deg"] != stage["rows"][0]["target_deg"] or r["direction"] != stage["rows"][0]["direction"]:
+            if several_targets:
                 name += f" @{r['target_deg']:g} {r['direction']}"
             cells.setdefault(name, []).append(r)
         for name, rows in cells.items():
             n = sum(r["envs"] for r in rows)
             accuracy = sum(r["accuracy_pct"] * r["envs"] for r in rows) / n
             converged = sum(r["converged_fraction"] * r["envs"] for r in rows) / n
-            failures = {k: sum(r["failure_classes"][k] * r["envs"] for r in rows) / n
+            failures = {k: sum(r["failure_classes"].get(k, 0.0) * r["envs"] for r in rows) / n
                         for k in rows[0]["failure_classes"] if k != "converged"}
+            capable = 1.0 - failures.get("underpowered", 0.0)
             worst = max(failures, key=failures.get)
             lines.append(f"| {stage['label']} | {stage['stage']} | {name} | {n} | {accuracy:.1f}% | {100 * converged:.1f}% "
-                         f"| {worst} {100 * failures[worst]:.0f}% |")
+                         f"| {100 * converged / max(capable, 1e-12):.1f}% | {worst} {100 * failures[worst]:.0f}% |")
     return "\n".join(lines) + "\n"
 
 
