@@ -534,7 +534,8 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
 def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log, store: Optional[StageStore] = None) -> dict:
     """Table 8: scripts/benchmarks/bench_deploy.py in its own process (it pins itself to one core)."""
     import subprocess
-    script = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "scripts", "bench_deploy.py")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    script = os.path.join(root, "scripts", "benchmarks", "bench_deploy.py")
     path = os.path.join(out_dir, "bench_deploy.json")
     stored = store.load("deploy") if store is not None else None
     if stored is not None:

@@ -144,7 +144,10 @@ class Experiment:
     def underpowered(self, carry: "Carry", n: Optional[int] = None) -> np.ndarray:
         """[n] bool: envs whose arm cannot hold itself up (randomization.underpowered)."""
         from envs.valve import randomization
-        return randomization.underpowered(self.env, self.models_of(carry)[0])[:n]
+        # On the host: a carry split over several devices would mix devices in randomize's
+        # scatters outside the compiled program (a one-off copy at the end of a run).
+        host = jax.device_get(carry)
+        return randomization.underpowered(self.env, self.models_of(host)[0])[:n]
 
     def params(self, key: jax.Array, template: network.NetworkParams) -> network.NetworkParams:
         """Batched params: the template's masks and numbers, one uniselector table per env [B, U]."""
