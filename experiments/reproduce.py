@@ -105,6 +105,11 @@ def grid_experiment_class():
                                   law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
             return params, carry
 
+        def strength_varies(self, carry):
+            from envs.valve.config import CASES
+            varying = [CASES.index(c) for c in CASES if "motor_strength" in randomization.CASE_PROPERTIES[c]]
+            return bool(np.isin(np.asarray(carry.env_state.info["experiment"]["case_id"]), varying).any())
+
         def models_of(self, carry):
             experiment = carry.env_state.info["experiment"]
             return self.grid_models(carry.model_keys, carry.shape_ids, experiment["case_id"], experiment["deviation"])

@@ -144,10 +144,20 @@ class Experiment:
     def underpowered(self, carry: "Carry", n: Optional[int] = None) -> np.ndarray:
         """[n] bool: envs whose arm cannot hold itself up (randomization.underpowered)."""
         from envs.valve import randomization
+        if not self.strength_varies(carry):
+            # Every env has the config's strength: one comparison, no models to rebuild (which
+            # costs ~2.5 s of eager compiles on the CPU, paid by every run otherwise).
+            weak = randomization.config_underpowered(self.env.config)
+            return np.full(np.shape(carry.shape_ids)[0], weak)[:n]
         # On the host: a carry split over several devices would mix devices in randomize's
         # scatters outside the compiled program (a one-off copy at the end of a run).
         host = jax.device_get(carry)
         return randomization.underpowered(self.env, self.models_of(host)[0])[:n]
+
+    def strength_varies(self, carry: "Carry") -> bool:
+        """Whether the envs' motor strengths are drawn per env (the config's case randomizes it)."""
+        from envs.valve import randomization
+        return "motor_strength" in randomization.CASE_PROPERTIES[self.env.config.case]
 
     def params(self, key: jax.Array, template: network.NetworkParams) -> network.NetworkParams:
         """Batched params: the template's masks and numbers, one uniselector table per env [B, U]."""

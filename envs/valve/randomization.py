@@ -159,3 +159,9 @@ def underpowered(env, models) -> np.ndarray:
     strength below scene.holding_strength, about 0.18): under cases A and B at deviation 0.9
     about 5% of envs draw such an arm, and no controller can reach the handle with it."""
     return property_values(env, models)["motor_strength"] < scene.holding_strength(env.config)
+
+
+def config_underpowered(config: ValveConfig) -> bool:
+    """underpowered for a config whose case does not draw motor strength per env: its physics'
+    own strength against the bound."""
+    return bool(config.physics.motor_strength < scene.holding_strength(config))
