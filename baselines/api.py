@@ -25,7 +25,7 @@ def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "tu
           tolerance_deg: float = 0.5, seed: int = 0, overrides: Optional[Dict] = None, out: str = "runs/baseline",
           progress_log: bool = True, reward: str = "dense", backend: str = "auto", segment_steps: int = 0,
           eval_seed: Optional[int] = None, env_overrides: Optional[Dict] = None,
-          train_env_overrides: Optional[Dict] = None) -> dict:
+          train_env_overrides: Optional[Dict] = None, stop_after_s: Optional[float] = None) -> dict:
     """Trains `method` (ppo, sac, sac-noise, sac-her, sac-her-noise; pd needs no training) on the
     valve env, checkpoints the policy, evaluates it, writes OUT/summary.json and returns it.
 
@@ -34,9 +34,10 @@ def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "tu
     episode_length: RL training episodes in control steps (0: eval_iterations, the judged horizon);
     reward: the env's training reward, "dense", "shaped" or "sparse" (envs/valve/config.py).
     backend: the physics, "mujoco", "mjx" or "auto" (recorded resolved in the summary's env config).
-    segment_steps: train in segments of this many env steps, checkpointing each in
-    OUT/policy_checkpoint; run again with the same arguments to resume after the last one
-    (baselines/resumable.py; 0: one segment). eval_seed: the evaluation envs' PRNG seed
+    segment_steps: epochs of at most this many env steps (0: brax's num_evals sets them); after
+    every epoch the whole run state goes to OUT/run_state, and the same call resumes it as the
+    same run (baselines/resumable.py). stop_after_s: end this process after the epoch that
+    would pass this many seconds with one more (raises resumable.Stopped; the CLI exits 75). eval_seed: the evaluation envs' PRNG seed
     (default seed + 1); keep the seeds a search tuned on apart from those a report uses.
     env_overrides: ValveConfig fields, dotted as `netaif run --set` takes them (e.g.
     {"shaping.grip_cost_per_m": 50}), for the training and the evaluation alike.
@@ -75,11 +76,8 @@ def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "tu
         rl_overrides = dict(num_timesteps=timesteps, num_envs=envs, episode_length=episode_length or eval_iterations)
         rl_overrides.update(overrides or {})
         from baselines import resumable
-        if not isinstance(segment_steps, int) or segment_steps < 0:
-            from envs.config_util import fail
-            fail("segment_steps", segment_steps, "must be 0 (one segment) or a positive number of env steps")
-        plan = rl.training_plan(method, rl.hyperparameters(method, rl_overrides))  # too small: fails here
-        resumable.segment_plan(method, rl.hyperparameters(method, rl_overrides), segment_steps)  # and so does a segment
+        # too small a budget or epoch fails here, before compiling
+        plan = resumable.segment_plan(method, rl.hyperparameters(method, rl_overrides), segment_steps)
     train_env_config = env_config.replace(**(train_env_overrides or {}))  # checked before any model is built
     env = env_registry.make("valve", env_config)
     train_env = env_registry.make("valve", train_env_config) if train_env_overrides else env
@@ -108,15 +106,15 @@ def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "tu
         from baselines import resumable
         make_policy, params, hyper, wall_train, curve, segments = resumable.train(
             method, train_env, seed, rl_overrides, out, segment_steps, progress,
-            log=lambda text: print(text, file=sys.stderr, flush=True) if progress_log else None)
-        # What brax trained, by its own count (summed over segments), not what was asked for:
-        # brax rounds num_timesteps up to whole iterations per evaluation epoch.
-        training_iterations = curve[-1]["env_steps"] if curve else segments["env_steps"]
-        plan = {**plan, "env_steps": segments["env_steps"], "segments": segments["segments"],
-                "segment_steps": segments["segment_steps"]}
+            log=lambda text: print(text, file=sys.stderr, flush=True) if progress_log else None,
+            stop_after_s=stop_after_s)
+        # What the loop trained, by its own count, not what was asked for: it trains whole
+        # iterations per epoch, as brax does (num_timesteps is rounded up).
+        training_iterations = segments["env_steps"]
         if training_iterations != plan["env_steps"]:
-            raise RuntimeError(f"brax trained {training_iterations:,} env steps, but its arithmetic "
-                               f"(baselines.rl.training_plan) says {plan['env_steps']:,}: update training_plan")
+            raise RuntimeError(f"the loop trained {training_iterations:,} env steps, but its arithmetic "
+                               f"(resumable.segment_plan) says {plan['env_steps']:,}: update training_plan")
+        plan = {**plan, "gradient_updates": segments["gradient_updates"], "processes": segments["processes"]}
         if training_iterations > timesteps:
             print(f"[{method.name}] brax trains whole iterations of {plan['env_steps_per_iteration']:,} env steps: "
                   f"{training_iterations:,} trained for --timesteps {timesteps:,}", file=sys.stderr, flush=True)
@@ -148,6 +146,8 @@ def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "tu
                "training_flops_estimate": flops,
                "model_bytes": model_bytes,
                "training_wall_s": wall_train,
+               "gradient_updates": plan.get("gradient_updates") if plan else None,
+               "processes": plan.get("processes") if plan else None,
                "device": jax.devices()[0].device_kind,
                # Where it trained: a resumed run may have trained its segments on several machines.
                # (a curve point without one predates the field: "unrecorded").
@@ -175,9 +175,9 @@ def train(method: str | methods.Method, *, shape: str = "mixed", task: str = "tu
     return summary
 
 
-def write_summary(out: str, summary: dict) -> None:
-    """OUT/summary.json, replaced atomically (a reader never sees half a file)."""
-    path = os.path.join(out, "summary.json")
+def write_summary(out: str, summary: dict, name: str = "summary.json") -> None:
+    """OUT/summary.json (or OUT/name), replaced atomically (a reader never sees half a file)."""
+    path = os.path.join(out, name)
     with open(path + ".tmp", "w") as f:
         json.dump(summary, f, indent=2, sort_keys=True, default=str)
     os.replace(path + ".tmp", path)

@@ -41,6 +41,10 @@ class MethodSpec:
     set: Dict = dataclasses.field(default_factory=dict)
     env: Dict = dataclasses.field(default_factory=dict)   # ValveConfig fields, dotted: {"shaping.grip_cost_per_m": 50}
     train_env: Dict = dataclasses.field(default_factory=dict)   # the same, training only (goal spread)
+    # Smaller budgets (env steps) to judge the run at on its way to `timesteps`: the run trains
+    # on from each (the same run, resumed), and OUT/<label>/seed_<s>/summary_at_<N>.json keeps
+    # each evaluation. Each must be a whole number of epochs (segment_steps).
+    judge_at: Tuple[int, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,9 +63,8 @@ class GridSpec:
     tolerance_deg: float = 0.5
 
     def to_dict(self) -> dict:
-        out = dataclasses.asdict(self)
-        out["training_seeds"] = list(self.training_seeds)
-        return out
+        # JSON's own types (tuples as lists), so a spec compares equal to the one it saved
+        return json.loads(json.dumps(dataclasses.asdict(self)))
 
     @classmethod
     def from_dict(cls, data: dict) -> "GridSpec":
@@ -86,7 +89,13 @@ class GridSpec:
             if "method" not in entry or "timesteps" not in entry:
                 fail(f"methods.{label}", entry, "needs 'method' and 'timesteps'")
             spec = MethodSpec(**{**entry, "set": dict(entry.get("set", {})), "env": dict(entry.get("env", {})),
-                                 "train_env": dict(entry.get("train_env", {}))})
+                                 "train_env": dict(entry.get("train_env", {})),
+                                 "judge_at": tuple(int(b) for b in entry.get("judge_at", ()))})
+            for budget in spec.judge_at:
+                if budget <= 0 or budget >= spec.timesteps or (spec.segment_steps and budget % spec.segment_steps):
+                    fail(f"methods.{label}.judge_at", budget, f"must be below timesteps ({spec.timesteps:,}) and a "
+                         f"multiple of segment_steps ({spec.segment_steps:,}), so the run judged there trains on "
+                         "as the same run")
             for part in ("env", "train_env"):
                 from envs.valve.config import ValveConfig
                 try:
@@ -98,7 +107,8 @@ class GridSpec:
             check_positive_int(f"methods.{label}.timesteps", spec.timesteps)
             check_positive_int(f"methods.{label}.envs", spec.envs)
             if spec.segment_steps < 0:
-                fail(f"methods.{label}.segment_steps", spec.segment_steps, "must be 0 (one segment) or positive")
+                fail(f"methods.{label}.segment_steps", spec.segment_steps, "must be 0 (brax's num_evals sets "
+                     "the epochs) or a positive number of env steps per epoch")
             from baselines import rl, resumable
             hyper = rl.hyperparameters(method, _overrides(spec, int(data.get("eval_iterations", 2000))))
             try:
@@ -147,10 +157,12 @@ def _evaluated(path: str) -> Optional[dict]:
 
 
 def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None,
-        seeds: Optional[List[int]] = None) -> "object":
+        seeds: Optional[List[int]] = None, stop_after_s: Optional[float] = None) -> "object":
     """Trains and evaluates every (label, seed) not yet evaluated; returns the runs table.
 
-    only / seeds: restrict to these labels / training seeds (parallel processes on one folder)."""
+    only / seeds: restrict to these labels / training seeds (parallel processes on one folder).
+    stop_after_s: this process ends (resumable.Stopped) after the epoch that would pass this
+    many seconds, counted from the grid's start; the same call goes on where it stopped."""
     from tqdm import tqdm
     from baselines.api import train
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
@@ -170,22 +182,32 @@ def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None,
             fail("only", label, f"is not a label of the spec; labels: {', '.join(spec.methods)}")
     jobs = [(label, seed) for label in labels for seed in spec.training_seeds if not seeds or seed in seeds]
     bar = tqdm(jobs, desc=f"{spec.name} runs", unit="run", file=sys.stderr)
+    grid_start = time.perf_counter()
     for label, seed in bar:
         path = run_dir(out, label, seed)
         bar.set_postfix_str(f"{label} seed {seed}")
         m = spec.methods[label]
-        done = _evaluated(path)
-        if done and int(done.get("requested_timesteps") or 0) >= m.timesteps:
-            continue   # evaluated; a raised `timesteps` resumes it from its last segment instead
-        start = time.perf_counter()
-        train(m.method, shape=spec.shape, task=spec.task, case=spec.case, deviation=spec.deviation,
-              timesteps=m.timesteps, envs=m.envs, episode_length=m.episode_length, eval_envs=spec.eval_envs,
-              eval_iterations=spec.eval_iterations, tolerance_deg=spec.tolerance_deg, seed=seed,
-              overrides=dict(m.set), out=path, reward=m.reward, backend=spec.backend,
-              segment_steps=m.segment_steps, eval_seed=spec.eval_seed, env_overrides=dict(m.env),
-              train_env_overrides=dict(m.train_env))
-        log(f"[{spec.name}] {label} seed {seed}: {time.perf_counter() - start:.0f} s")
-        write_tables(spec, out)
+        for budget in sorted(m.judge_at) + [m.timesteps]:
+            done = _evaluated(path)
+            if done and int(done.get("requested_timesteps") or 0) >= budget:
+                continue   # evaluated; a raised `timesteps` resumes it from its last epoch instead
+            start = time.perf_counter()
+            left = None if stop_after_s is None else stop_after_s - (start - grid_start)
+            if left is not None and left <= 0:
+                from baselines.resumable import Stopped
+                raise Stopped(path)
+            summary = train(m.method, shape=spec.shape, task=spec.task, case=spec.case, deviation=spec.deviation,
+                            timesteps=budget, envs=m.envs, episode_length=m.episode_length,
+                            eval_envs=spec.eval_envs, eval_iterations=spec.eval_iterations,
+                            tolerance_deg=spec.tolerance_deg, seed=seed, overrides=dict(m.set), out=path,
+                            reward=m.reward, backend=spec.backend, segment_steps=m.segment_steps,
+                            eval_seed=spec.eval_seed, env_overrides=dict(m.env),
+                            train_env_overrides=dict(m.train_env), stop_after_s=left)
+            if budget != m.timesteps:   # the final one is summary.json itself
+                from baselines.api import write_summary
+                write_summary(path, summary, name=f"summary_at_{budget}.json")
+            log(f"[{spec.name}] {label} seed {seed} at {budget:,}: {time.perf_counter() - start:.0f} s")
+            write_tables(spec, out)
     return write_tables(spec, out)
 
 
@@ -228,8 +250,11 @@ def rows(spec: GridSpec, out: str) -> List[Dict]:
                    "training_tflops": summary["training_tflops"],
                    # The budget in both units: brax's gradient updates (the learner FLOP model's
                    # count) beside the env steps, and their ratio.
-                   "gradient_updates": (summary.get("training_flops_estimate") or {}).get("updates"),
+                   "gradient_updates": summary.get("gradient_updates") or
+                   (summary.get("training_flops_estimate") or {}).get("updates"),
                    "segments": (summary.get("training_plan") or {}).get("segments", 1),
+                   # processes the run was trained in (a run resumed across sessions has several)
+                   "processes": summary.get("processes") or 1,
                    "mean_error_deg": error["mean"], "median_error_deg": error["median"],
                    "p95_error_deg": error["p95"], "accuracy_pct": summary["accuracy_pct"],
                    "converged_pct": 100.0 * summary["converged_fraction"],

@@ -132,6 +132,51 @@ def restore_policy(directory: str, template, step: Optional[int] = None):
     return _restore_arrays(mgr, step, template, abstract), record
 
 
+RUN_STATE_FORMAT = "netaif-rl-run-state/1"
+
+
+def save_run_state(directory: str, step: int, state, record: dict) -> None:
+    """A training run's whole state (any pytree of arrays: parameters, optimizer states,
+    envs, replay buffer, keys, counters) and its JSON record as step `step`, written
+    atomically (orbax: a temporary folder, then a rename). Only the newest step is kept:
+    an older one is never read, and a replay buffer makes each one large."""
+    ocp = _ocp()
+    paths, leaves = _flat(state)
+    mgr = manager(directory, max_to_keep=1)
+    mgr.save(int(step), args=ocp.args.Composite(
+        state=ocp.args.StandardSave(_nonempty(leaves)),
+        record=ocp.args.JsonSave({"format": RUN_STATE_FORMAT, "step": int(step), "leaves": paths, **record})))
+    mgr.wait_until_finished()
+
+
+def read_run_state_record(directory: str) -> Optional[dict]:
+    """The record of the newest run state in `directory`, or None when there is none."""
+    if latest_step(directory) is None:
+        return None
+    ocp = _ocp()
+    mgr = manager(directory, max_to_keep=1)
+    return mgr.restore(mgr.latest_step(), args=ocp.args.Composite(record=ocp.args.JsonRestore()))["record"]
+
+
+def restore_run_state(directory: str, template):
+    """(state shaped like `template`, record) of the newest run state; refuses another layout
+    (another method, network or env count), naming the first leaf that differs."""
+    record = read_run_state_record(directory)
+    if record is None:
+        raise ConfigError(f"no run state in {directory!r}")
+    paths, abstract = _flat(jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), template))
+    if record.get("format") != RUN_STATE_FORMAT or record.get("leaves") != paths:
+        saved = record.get("leaves") or []
+        first = next((f"{a} / {b}" for a, b in zip(saved, paths) if a != b), f"{len(saved)} / {len(paths)} leaves")
+        raise ConfigError(f"run state {directory!r} does not match this run's layout (saved / now: {first})")
+    mgr = manager(directory, max_to_keep=1)
+    state = _restore_arrays(mgr, int(record["step"]), template, abstract)
+    # orbax returns what it stored; a leaf's dtype must match the template's exactly so that the
+    # restored state hits the same compiled program.
+    state = jax.tree_util.tree_map(lambda x, t: jnp.asarray(x, t.dtype), state, template)
+    return state, record
+
+
 def _restore_arrays(mgr, step: int, template, abstract):
     """The arrays of step `step`, shaped as `template` (abstract: its flat leaves); zero-size
     leaves, which orbax does not store, are rebuilt."""

@@ -1,7 +1,6 @@
 """Baselines on the real valve env: the brax shim, the PD floor, and a tiny real PPO run.
 
-CPU-sized: PPO trains 2,000 env steps on 4 envs (brax's real trainer, ~3 min to compile
-on 2 cores) through `netaif baseline`, and is evaluated by the same harness as every other
+CPU-sized: PPO trains 2,000 env steps on 4 envs (the own loop from brax's parts) through `netaif baseline`, and is evaluated by the same harness as every other
 method. The SAC family is in test_baselines_sac.py.
 """
 
@@ -35,31 +34,32 @@ TINY_PPO = ["baseline", "ppo", "--shape", "mixed", "--case", "A", "--deviation",
 
 
 def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness(tmp_path, capsys):
-    """`netaif baseline ppo` on a tiny batch, in two segments: brax's real trainer, the policy
-    checkpoint, the shared harness under the training case and two others, and the FLOP
-    estimate; then the checkpoint reloads into a policy that reproduces the summary's errors
-    exactly. Last, a run stopped after its first segment resumes to the same parameters, bit
-    for bit, as the uninterrupted one."""
+    """`netaif baseline ppo` on a tiny batch, in two epochs: the own PPO loop from brax's parts,
+    the policy checkpoint, the shared harness under the training case and two others, and the
+    FLOP estimate; then the checkpoint reloads into a policy that reproduces the summary's errors
+    exactly. Last, a run stopped after its first epoch and resumed in a new loop equals the
+    uninterrupted one in every leaf of its state (parameters, Adam moments, normalizer, envs,
+    keys), bit for bit."""
     import json
     import shutil
     from baselines import models
     from netaif_jax import checkpoint
     from experiments.cli import main as cli
     out = tmp_path / "ppo"
-    # num_evals=1: brax evaluates once, after training. With 2 it also evaluates before training
-    # and compiles its eval unroll a second time (measured: +28-50 s of a cold 2-core run).
     # reward "shaped" here, "dense" in the SAC test, "sparse" with HER (slow set): each option trains.
     code = cli.main(TINY_PPO + ["--out", str(out)])
     assert code == 0
     err = capsys.readouterr().err
     steps = [int(line.split("steps")[1].split()[0].replace(",", ""))
              for line in err.splitlines() if line.startswith("[ppo] steps")]
-    assert steps == [1000, 2000]                       # one evaluation per segment, brax's counts summed
-    assert "segment 2/2 done" in err
+    assert steps == [1000, 2000]                       # one evaluation per epoch
+    assert "epoch 2/2 done" in err
     summary = json.loads((out / "summary.json").read_text())
-    # training_iterations is brax's own count of what it trained (its last progress step).
+    # training_iterations is the loop's own count of what it trained (its last progress step).
     assert summary["training_iterations"] == steps[-1] == summary["training_plan"]["env_steps"] == 2000
-    assert summary["training_plan"]["segments"] == 2
+    assert summary["training_plan"]["segments"] == 2 and summary["processes"] == 1
+    # 2 epochs x 25 iterations of 40 env steps x 1 pass x 2 minibatches
+    assert summary["gradient_updates"] == 100
     # Goal randomization reached the training env only; the judged env keeps the fixed goal.
     assert summary["config"]["train_env"]["target_random_direction"] is True
     assert summary["config"]["env"]["target_spread_deg"] == 0.0 and not summary["config"]["env"]["target_random_direction"]
@@ -81,28 +81,35 @@ def test_ppo_trains_checkpoints_reloads_and_evaluates_through_the_shared_harness
     reloaded = evaluate.summary(result, config.target_deg)
     assert reloaded["final_error_deg"] == summary["final_error_deg"]
 
-    # A stop after segment 1: keep only its checkpoint, then train again into that folder
-    # (resumable.train, as the CLI does, without a second evaluation).
+    # A process stopped after epoch 1 (stop_after_s), then the same call in a new loop: every
+    # leaf of the run state equals the straight run's.
     from baselines import resumable
+    from netaif_jax import checkpoint
     stopped = tmp_path / "stopped"
-    shutil.copytree(out, stopped)
-    shutil.rmtree(stopped / "policy_checkpoint" / "2000")
     overrides = {**summary["config"]["hyperparameters"], "num_timesteps": 2000}
-    logs = []
     train_env = envs.make("valve", ValveConfig.from_dict(summary["config"]["train_env"]))
-    _, resumed, _, _, curve, _ = resumable.train(methods.get("ppo"), train_env, 0, overrides, str(stopped), segment_steps=1000,
-                                                 log=logs.append)
-    assert logs[0] == "[ppo] resuming after segment 1 of 2 (1,000 env steps)" and "segment 2/2 done" in logs[-1]
-    assert [p["env_steps"] for p in curve] == [1000, 2000]
-    template = models.params_template(methods.get("ppo"), env.observation_size, env.action_size, True,
-                                      summary["config"]["hyperparameters"]["network"])
-    straight, record = checkpoint.restore_policy(str(out / "policy_checkpoint"), template)
-    assert record["step"] == 2000 and record["segments_done"] == 2
-    for a, b in zip(jax.tree_util.tree_leaves(straight), jax.tree_util.tree_leaves(resumed)):
+    with pytest.raises(resumable.Stopped, match="after epoch 1 of 2"):
+        resumable.train(methods.get("ppo"), train_env, 0, overrides, str(stopped), log=lambda _: None,
+                        stop_after_s=0.0)
+    logs = []
+    _, resumed, _, _, curve, plan = resumable.train(methods.get("ppo"), train_env, 0, overrides, str(stopped),
+                                                    log=logs.append)
+    assert logs[0] == "[ppo] resuming after epoch 1 of 2 (1,000 env steps)" and "epoch 2/2 done" in logs[-1]
+    assert [p["env_steps"] for p in curve] == [1000, 2000] and plan["processes"] == 2
+    template = methods.get("ppo").agent.make_loop(methods.get("ppo"), train_env, overrides, 0).init()
+    straight, record = checkpoint.restore_run_state(str(out / "run_state"), template)
+    again, _ = checkpoint.restore_run_state(str(stopped / "run_state"), template)
+    assert record["epochs_done"] == 2 and record["gradient_updates"] == 100
+    paths = [jax.tree_util.keystr(p) for p, _ in jax.tree_util.tree_flatten_with_path(straight)[0]]
+    assert any("optimizer_state" in p for p in paths) and any("env_state" in p for p in paths)
+    for path, a, b in zip(paths, jax.tree_util.tree_leaves(straight), jax.tree_util.tree_leaves(again)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=path)
+    for a, b in zip(jax.tree_util.tree_leaves(checkpoint.restore_policy(str(out / "policy_checkpoint"), resumed)[0]),
+                    jax.tree_util.tree_leaves(resumed)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # Resuming under another config is refused before training, naming what differs.
     with pytest.raises(Exception, match="learning_rate"):
-        resumable.train(methods.get("ppo"), train_env, 0, {**overrides, "learning_rate": 0.01}, str(stopped), segment_steps=1000)
+        resumable.train(methods.get("ppo"), train_env, 0, {**overrides, "learning_rate": 0.01}, str(stopped))
 
 
 def test_training_plan_follows_brax_rounding_up_to_whole_iterations():
@@ -124,6 +131,7 @@ def test_training_plan_follows_brax_rounding_up_to_whole_iterations():
     (["sac", "--timesteps", "5000", "--envs", "16"], "8,192 prefill env steps"),
     (["ppo", "--timesteps", "200000", "--envs", "300"], "must divide batch_size x num_minibatches"),
     (["ppo", "--timesteps", "2000000", "--segment-steps", "1000", "--envs", "16"], "'segment_steps' = 1000"),
+    (["ppo", "--timesteps", "2000000", "--segment-steps", "-5", "--envs", "16"], "'segment_steps' = -5"),
     (["ppo", "--timesteps", "2000000", "--envs", "16", "--set", 'network={"value_layers": [8]}'], "'network.value_layers'"),
     (["ppo", "--timesteps", "2000000", "--envs", "16", "--train-env-set", "target_spread_deg=-3"], "'target_spread_deg'"),
 ])

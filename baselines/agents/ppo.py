@@ -76,13 +76,12 @@ def training_plan(hyper: Dict) -> Dict:
             "env_steps": iterations * per_iteration, "prefill_env_steps": 0}
 
 
-def restore_arguments(params, directory: str, env, hyper: Dict, segment: int) -> Dict:
-    """PPO continues through brax's `restore_params` (normalizer, policy and value)."""
-    return {"restore_params": params}
-
-
-def finish(directory: str) -> None:
-    """After the last segment: nothing to clean (PPO restores from memory)."""
+def make_loop(method, env, hyper: Dict, seed: int):
+    """The run's loop (baselines/agents/ppo_loop.py) with the env's own domain randomization."""
+    from baselines.agents import ppo_loop
+    from baselines import models
+    models.check_network(method, hyper.get("network") or {})
+    return ppo_loop.Loop(env, hyper, seed, randomization_fn=env.brax_randomization_fn())
 
 
 def learner_update_flops(nets, params: Dict, hyper: Dict, observation_size: int, action_size: int

@@ -17,16 +17,14 @@ from experiments.cli.common import BACKEND_HELP, field_overrides
 
 def cmd_baseline(args) -> int:
     from baselines.api import train
+    from baselines.resumable import STOPPED_EXIT_CODE, Stopped
     from netaif_jax.metrics import format_rows
     overrides = {k: json.loads(v) for k, v in (a.split("=", 1) for a in args.set or [])}
-    summary = train(args.method, shape=args.shape, task=args.task, case=args.case, deviation=args.deviation,
-                    timesteps=args.timesteps, envs=args.envs, episode_length=args.episode_length,
-                    eval_envs=args.eval_envs, eval_iterations=args.eval_iterations, eval_cases=args.eval_cases,
-                    eval_deviation=args.eval_deviation, tolerance_deg=args.tolerance_deg, seed=args.seed,
-                    overrides=overrides, out=args.out, reward=args.reward, backend=args.backend,
-                    segment_steps=args.segment_steps, eval_seed=args.eval_seed,
-                    env_overrides=field_overrides(args.env_set or []),
-                    train_env_overrides=field_overrides(args.train_env_set or []))
+    try:
+        summary = _train_baseline(train, args, overrides)
+    except Stopped as stopped:
+        print(f"[{args.method}] {stopped}", flush=True)
+        return STOPPED_EXIT_CODE
     print(format_rows(summary))
     for case, block in summary["per_case"].items():
         print(f"case {case} at deviation {summary['config']['eval_deviation']:g}: accuracy "
@@ -37,6 +35,17 @@ def cmd_baseline(args) -> int:
         print(f"training: {summary['training_iterations']:,} env steps, {flops['tflops']:.3g} TFLOPs (XLA "
               f"estimate, learner only), {summary['model_bytes']:,} model bytes, {summary['training_wall_s']:.0f} s")
     return 0
+
+
+def _train_baseline(train, args, overrides):
+    return train(args.method, shape=args.shape, task=args.task, case=args.case, deviation=args.deviation,
+                    timesteps=args.timesteps, envs=args.envs, episode_length=args.episode_length,
+                    eval_envs=args.eval_envs, eval_iterations=args.eval_iterations, eval_cases=args.eval_cases,
+                    eval_deviation=args.eval_deviation, tolerance_deg=args.tolerance_deg, seed=args.seed,
+                    overrides=overrides, out=args.out, reward=args.reward, backend=args.backend,
+                    segment_steps=args.segment_steps, eval_seed=args.eval_seed,
+                    env_overrides=field_overrides(args.env_set or []),
+                 train_env_overrides=field_overrides(args.train_env_set or []), stop_after_s=args.stop_after_s)
 
 
 def add_commands(sub) -> None:
@@ -64,8 +73,12 @@ def add_commands(sub) -> None:
     p.add_argument("--eval-seed", dest="eval_seed", type=int, default=None,
                    help="the evaluation envs' seed (default: --seed + 1); report on seeds no search tuned on")
     p.add_argument("--segment-steps", dest="segment_steps", type=int, default=0,
-                   help="train in segments of this many env steps, checkpointing each; the same command "
-                        "resumes after the last finished segment (0: one segment)")
+                   help="epochs of at most this many env steps; the whole run state is checkpointed after "
+                        "each, and the same command resumes it as the same run (default 0: brax's num_evals "
+                        "sets the epochs)")
+    p.add_argument("--stop-after-s", dest="stop_after_s", type=float, default=None,
+                   help="end this process after the epoch that would pass this many seconds (exit status 75); "
+                        "the same command continues the run (default: no limit)")
     p.add_argument("--env-set", dest="env_set", action="append", metavar="FIELD=VALUE",
                    help="env config override, dotted (e.g. shaping.grip_cost_per_m=50), for training and evaluation")
     p.add_argument("--train-env-set", dest="train_env_set", action="append", metavar="FIELD=VALUE",
@@ -82,7 +95,12 @@ def cmd_rl_grid(args) -> int:
     spec = grid.load_spec(args.spec)   # a wrong field fails here, before anything compiles
     from netaif_jax import runtime
     runtime.configure()
-    frame = grid.run(spec, args.out, only=args.only, seeds=args.seeds)
+    from baselines.resumable import STOPPED_EXIT_CODE, Stopped
+    try:
+        frame = grid.run(spec, args.out, only=args.only, seeds=args.seeds, stop_after_s=args.stop_after_s)
+    except Stopped as stopped:
+        print(f"[rl-grid] {stopped}", flush=True)
+        return STOPPED_EXIT_CODE
     with open(os.path.join(args.out, "summary.md")) as f:
         print(f.read())
     return 0 if len(frame) else 1
@@ -94,4 +112,7 @@ def add_grid_commands(sub) -> None:
     p.add_argument("--out", required=True)
     p.add_argument("--only", nargs="*", default=None, metavar="LABEL", help="run only these labels")
     p.add_argument("--seeds", nargs="*", type=int, default=None, metavar="SEED", help="run only these training seeds")
+    p.add_argument("--stop-after-s", dest="stop_after_s", type=float, default=None,
+                   help="end this process after the epoch that would pass this many seconds (exit status 75); "
+                        "the same command goes on (default: no limit)")
     p.set_defaults(func=cmd_rl_grid)

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# First ten minutes of a session: put the committed run states back where the runs live
+# (state/ -> runs/), then start the queue (scripts/queue/jobs.json) in the background at
+# autogroup nice 19. Its log: runs/queue/queue.log; each job's: runs/queue/logs/LABEL.log.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+if [[ -d state ]]; then
+  mkdir -p runs
+  cp -rn state/. runs/      # never over a newer run state of this session
+fi
+rm -f runs/queue/STOP
+mkdir -p runs/queue
+nohup scripts/queue/lowprio.sh python scripts/queue/run_queue.py scripts/queue/jobs.json >> runs/queue/queue.log 2>&1 &
+echo "queue started (pid $!); stop it with: touch runs/queue/STOP"
