@@ -49,10 +49,18 @@ class ReproduceConfig:
 
     size: str = "full"
     iterations: int = 2000               # the paper's 2,000 training iterations
-    seeds: int = 64                      # envs (each its own network, model and noise) per shape and grid point
+    seeds: int = 1024                    # Fig. 6 / Tables 1-4: envs (each its own network, model and
+                                         # noise) per shape and cell
     robustness_shapes: Tuple[str, ...] = SHAPES
     deviations: Tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0)   # Fig. 6; must hold 0 and 0.75
     points_per_round: int = 3            # bisection: grid points per test and round
+    # Tables 5-6, sequential (sweeps.bisection.SequentialRule): a point draws bisection_block envs
+    # per robustness shape at each look, until its accuracy interval clears the threshold or it
+    # has bisection_cap per shape; it decides the wrong side at most bisection_alpha of the time.
+    bisection_block: int = 32
+    bisection_cap: int = 256
+    bisection_alpha: float = 0.05
+    batch_envs: int = 3072               # every batch of every method runs at this one compiled size
     location_circle_m: Tuple[float, ...] = _grid(0.005, 0.2, 15)
     orientation_circle_deg: Tuple[float, ...] = _grid(1.0, 60.0, 15)
     location_walk_m_s: Tuple[float, ...] = _grid(0.005, 0.8, 15)
@@ -66,13 +74,19 @@ class ReproduceConfig:
     deploy_steps: int = 2000             # Table 8: recorded native-MuJoCo episode length
     deploy_repeats: int = 5
     seed: int = 0
-    time_budget_s: float = 0.0           # 0: none; else no new bisection round starts after it (wall
-                                         # summed over the processes of a resumed reproduction)
+    time_budget_s: float = 0.0           # 0: none; else no batch past each method's first is computed
+                                         # after it (wall summed over the processes of a resumed
+                                         # reproduction); a rerun with more budget goes on from there
 
     def __post_init__(self):
         check_choice("size", self.size, SIZES)
-        for name in ("iterations", "seeds", "points_per_round", "chunk", "deploy_steps", "deploy_repeats"):
+        for name in ("iterations", "seeds", "points_per_round", "bisection_block", "bisection_cap", "batch_envs",
+                     "chunk", "deploy_steps", "deploy_repeats"):
             check_positive_int(name, getattr(self, name))
+        if self.bisection_cap % self.bisection_block:
+            fail("bisection_cap", self.bisection_cap,
+                 f"must be a multiple of bisection_block={self.bisection_block} (a point's looks are whole blocks)")
+        check_range("bisection_alpha", self.bisection_alpha, 0.0, 0.5, low_inclusive=False, high_inclusive=False)
         check_positive_int("trace_every", self.trace_every, minimum=0)
         if self.iterations % min(self.chunk, self.iterations):
             fail("chunk", self.chunk, f"must divide iterations={self.iterations}")
@@ -103,21 +117,39 @@ class ReproduceConfig:
         return from_dict(cls, data)
 
 
+def sequential_rule(cfg: ReproduceConfig, target_deg: float) -> bisection.SequentialRule:
+    """Tables 5-6's stopping rule for one point, in pooled envs over the robustness shapes: the
+    accuracy threshold at `target_deg`, a pass surviving one virtual env at twice the target."""
+    shapes = len(cfg.robustness_shapes)
+    return bisection.SequentialRule(block=cfg.bisection_block * shapes, cap=cfg.bisection_cap * shapes,
+                                    threshold_pct=cfg.accuracy_threshold_pct, target_deg=target_deg,
+                                    alpha=cfg.bisection_alpha, virtual_error_deg=2.0 * target_deg)
+
+
 def preset(size: str, **overrides) -> ReproduceConfig:
-    """full: one H100/H200 in ~5 minutes; quick: 2 CPU cores in well under 30 minutes;
-    tiny: the test's size (a few CPU minutes, numbers meaningless)."""
+    """full: Fig. 6 / Tables 1-4 at 1,024 envs per shape and cell, Tables 5-6 sequential from 32
+    to 256 per shape and point, in 3,072-env batches (native MuJoCo on this 2-core VM: ~300 CPU
+    s a NetAIF batch, ~230 a PD or PPO one; ~18 batches a method, ~5.5 CPU-hours for NetAIF,
+    one trained mode, PD and PPO); quick: 2 CPU cores in a few minutes; tiny: the test's size
+    (a few CPU minutes, numbers meaningless)."""
     check_choice("size", size, SIZES)
     if size == "quick":
-        # Sized for 2 shared CPU cores at ~100 env-iterations/s (measured): 80-env batches, 2 rounds
-        # (~110k env-iterations), robustness on the circle, the paper's hardest shape.
+        # Sized for 2 shared CPU cores: 80-env batches, 2 rounds (~110k env-iterations),
+        # robustness on the circle, the paper's hardest shape. One look of 2 envs per point: no
+        # point can pass at this size (a pass needs ~150 envs), the report says so.
         base = dict(iterations=500, seeds=2, robustness_shapes=("circle",), deviations=(0.0, 0.5, 0.75, 1.0),
-                    points_per_round=1, location_circle_m=_grid(0.005, 0.2, 3),
+                    points_per_round=1, bisection_block=2, bisection_cap=2, batch_envs=80,
+                    location_circle_m=_grid(0.005, 0.2, 3),
                     orientation_circle_deg=_grid(1.0, 60.0, 3), location_walk_m_s=_grid(0.005, 0.8, 3),
                     orientation_walk_deg_s=_grid(0.5, 80.0, 3), location_noise_m=_grid(0.0005, 0.3, 3),
                     orientation_noise_deg=_grid(0.1, 60.0, 3), deploy_steps=1000, deploy_repeats=2)
     elif size == "tiny":
+        # Two batches per method, as before the sequential rule: native programs are compiled per
+        # process and the shared harness compiles per batch, so each batch more costs CI ~10 s.
+        # The driver's other paths (several looks, a look over two batches, filler-only
+        # batches, a kill mid-run) are tested on synthetic draws (tests/test_reproduce.py).
         base = dict(iterations=40, seeds=1, robustness_shapes=("square",), deviations=(0.0, 0.75),
-                    points_per_round=1, chunk=20, trace_every=10, location_circle_m=(0.01, 0.1),
+                    points_per_round=1, bisection_block=1, bisection_cap=1, batch_envs=32, chunk=20, trace_every=10, location_circle_m=(0.01, 0.1),
                     orientation_circle_deg=(2.0, 20.0), location_walk_m_s=(0.02, 0.2),
                     orientation_walk_deg_s=(2.0, 20.0), location_noise_m=(0.005, 0.05),
                     orientation_noise_deg=(2.0, 20.0), deploy_steps=100, deploy_repeats=1)

@@ -5,9 +5,12 @@ randomization case and deviation go into the per-env models (randomization.rando
 case_ids/deviations), valve motion, sensor noise and the filter case into each env's
 info["experiment"] (ValveEnv.apply_experiment). So NetAIF runs every row of every
 experiment through one compiled program pair (init + chunk) of one batch size, the PD and
-RL baselines through one shared-harness program each (baselines/evaluate.py). Bisection
-rounds (Tables 5-6) are further batches of the same program. Python only lays out rows,
-drives chunks and writes the report (experiments/report.py); it never changes numerics.
+RL baselines through one shared-harness program each (baselines/evaluate.py). Every batch
+has one size (ReproduceConfig.batch_envs): Tables 5-6's sequential bisection (sweeps.bisection)
+asks, look by look, for one more block of envs at each open point; each look's batches are
+filled up with Fig. 6's rows, which are independent of every decision. Each batch is a stage
+of its own (StageStore), written as it finishes. Python only lays out rows, drives chunks and
+writes the report (experiments/report.py); it never changes numerics.
 """
 
 from __future__ import annotations
@@ -28,7 +31,15 @@ from netaif_jax.config import RunConfig
 from sweeps import bisection
 from experiments.protocol import (  # noqa: F401 (the protocol's names, as reproduce.X for scripts)
     SIZES, FILTER_CASES, TESTS, TEST_GRID, DISTURBANCE_FIELD, ReproduceConfig, preset, Cell, fig6_cells,
-    test_cell)
+    sequential_rule, test_cell)
+
+
+def cpu_seconds() -> float:
+    """CPU seconds of this process (time.process_time: every thread, XLA's and MuJoCo's) plus
+    those of its finished children (the deployment timing runs in a subprocess)."""
+    children = os.times()
+    return time.process_time() + children.children_user + children.children_system
+
 
 def layout(cells: Sequence[Cell], shapes_of, seeds: int) -> List[Tuple[Cell, int]]:
     """(cell, shape id) per env: for each cell, its shapes x seeds envs."""
@@ -232,15 +243,19 @@ def grid_env(env_config, grid: Dict[str, np.ndarray]):
 
 
 def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunConfig,
-                      rows: Sequence[Tuple[Cell, int]], log, batch_no: int = 0) -> Tuple[dict, dict]:
-    """(per-env results, info) of PD (run_dir None) or a trained RL run folder on `rows` (any
-    cells: Fig. 6's cases and deviations, and Tables 5-6's disturbance rows)."""
+                      rows: Sequence[Tuple[Cell, int]], log, batch_no: int = 0,
+                      size: Optional[int] = None) -> Tuple[dict, dict]:
+    """(per-env results [len(rows)], info) of PD (run_dir None) or a trained RL run folder on
+    `rows` (any cells: Fig. 6's cases and deviations, and Tables 5-6's disturbance rows).
+    size: the batch's compiled size (rows padded by repeating the last; default len(rows)), so
+    every batch of a reproduction is one program, a persistent-cache hit after the first."""
     import jax
     from baselines import evaluate
+    size = size or len(rows)
     # The batch env NetAIF's grid runs (the grids' largest disturbances, each env scaling them,
     # and the filter stages per env), so a baseline meets exactly the rows NetAIF meets.
-    env_config = netaif_run_config(cfg, base, len(rows)).env
-    grid = grid_arrays(cfg, rows, len(rows))
+    env_config = netaif_run_config(cfg, base, size).env
+    grid = grid_arrays(cfg, rows, size)
     env = grid_env(env_config, grid)
     if run_dir is None:
         from baselines import pd
@@ -257,22 +272,28 @@ def evaluate_baseline(run_dir: Optional[str], cfg: ReproduceConfig, base: RunCon
     key = jax.random.PRNGKey(cfg.seed + 17)
     if batch_no:   # a later bisection round draws envs of its own
         key = jax.random.fold_in(key, batch_no)
-    result = evaluate.evaluate(env_config, policy, init_state, len(rows), cfg.iterations, key,
+    result = evaluate.evaluate(env_config, policy, init_state, size, cfg.iterations, key,
                                cfg.tolerance_deg, env=env, experiment=grid, grasp_lost_m=base.grasp_lost_m)
     log(f"{info['method']}: {len(rows)} envs x {cfg.iterations} iterations in {result['wall_s']:.0f} s "
         f"(+{result['compile_s']:.0f} s compile)")
     info.update(wall_s=result["wall_s"], compile_s=result["compile_s"])
+    result = {k: (v[: len(rows)] if isinstance(v, np.ndarray) and v.ndim and v.shape[0] == size else v)
+              for k, v in result.items()}
     return result, info
 
 # ----- resume: every finished stage is stored as it finishes ---------------------------------------
 class StageStore:
-    """DIR/stages/: each NetAIF round, each baseline's evaluation and the running totals, written
-    atomically as each finishes. A rerun of the same reproduction (same config hash) loads them
-    instead of recomputing, so an interrupted `netaif reproduce` resumes where it stopped, with
-    the same numbers: every round's key is fold_in(seed, round) and its rows follow from the
-    stored results of the rounds before it (the bisection is deterministic)."""
+    """DIR/stages/: each method's batches, each method's bisection points, the deployment
+    timing, the videos and the running totals, written atomically as each finishes. A rerun
+    of the same reproduction (same config hash) loads them instead of recomputing, so an
+    interrupted `netaif reproduce` resumes where it stopped, with the same numbers: every
+    batch's key is fold_in(seed, batch) and its rows follow from the stored results of the
+    batches before it (the sequential bisection is deterministic). A stage that did work
+    records its cost ({"wall_s", "cpu_s"}); `ledger` holds the costs of the stages this
+    process saved or loaded, in that order: what the report's CPU table lists."""
 
     def __init__(self, out_dir: str, digest: str, log):
+        self.ledger: Dict[str, dict] = {}
         self.dir = os.path.join(out_dir, "stages")
         finished = self.check(out_dir, digest)
         if finished:
@@ -315,6 +336,7 @@ class StageStore:
             return None
         with open(meta_path) as f:
             meta = json.load(f)
+        self._enter(name, meta)
         frame_path = self._path(name + ".parquet")
         frame = pd.read_parquet(frame_path) if os.path.exists(frame_path) else None
         arrays = {}
@@ -330,12 +352,20 @@ class StageStore:
         if frame is not None:
             self._atomic(self._path(name + ".parquet"), lambda f: frame.to_parquet(f, index=False))
         self._atomic(self._path(name + ".json"), lambda f: f.write(json.dumps(meta, default=float).encode()))
+        self._enter(name, meta)
+
+    def _enter(self, name: str, meta: dict) -> None:
+        if isinstance(meta, dict) and "cost" in meta:
+            self.ledger[name] = {"stage": name, "method": meta.get("method", name), "envs": meta.get("envs", 0),
+                                 **meta["cost"]}
 
 
 def resume_hash(cfg: ReproduceConfig, base: RunConfig) -> str:
-    """What NetAIF's stored rounds depend on: the config without its time budget (which decides
-    how many rounds run, not their numbers). Baselines are checked per stage (baseline_stage),
-    so a resumed reproduction may add a newly trained baseline."""
+    """What NetAIF's stored batches depend on: the config without its time budget (which decides
+    how many looks run, not their numbers). Baselines and trained methods are checked per stage
+    (baseline_stage, trained_fingerprint: their stage names carry a hash of what they ran), so a
+    resumed reproduction may add a newly trained baseline, and another --trained choice is
+    recomputed under new names, never read from the old stages."""
     return config_hash(dataclasses.replace(cfg, time_budget_s=0.0), base, [])
 
 
@@ -356,14 +386,19 @@ def _method_name(run_dir: str) -> str:
         return str(json.load(f).get("method", os.path.basename(os.path.normpath(run_dir)))).upper()
 
 
-def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, round_no: int,
-                  backend: str = ""):
+def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, batch_no: int,
+                  backend: str = "", look: int = 0, rounds: Optional[Sequence[int]] = None):
+    """One row per env of a batch: its cell and shape, the method, the physics backend, where
+    it ran (batch; look: the bisection look of the batch, 0 after the bisection; round: the
+    bisection round of its point, 0 for Fig. 6's rows) and its outcome."""
     import pandas as pd
     frame = pd.DataFrame([dataclasses.asdict(c) for c, _ in rows])
     frame["shape"] = [SHAPES[s] for _, s in rows]
     frame["method"] = method
     frame["backend"] = backend
-    frame["round"] = round_no
+    frame["batch"] = batch_no
+    frame["look"] = look
+    frame["round"] = list(rounds) if rounds is not None else 0
     for name in ("final_error_deg", "converged", "iterations_to_convergence", "failed"):
         frame[name] = np.asarray(result[name])[: len(rows)]
     if "failure_class" in result:
@@ -373,6 +408,15 @@ def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, r
     if "resets_total" in result:
         frame["resets_total"] = np.asarray(result["resets_total"])[: len(rows)]
     return frame
+
+
+def _rows_match(frame, rows: Sequence[Tuple[Cell, int]]) -> bool:
+    """Whether a stored batch holds exactly `rows` (cells and shapes, in order)."""
+    if len(frame) != len(rows):
+        return False
+    cells = frame[["experiment", "test", "deviation", "grid_index", "shape"]].itertuples(index=False, name=None)
+    return all((c.experiment, c.test, c.deviation, c.grid_index, SHAPES[s]) == tuple(stored)
+               for (c, s), stored in zip(rows, cells))
 
 
 def trained_method_name(mode: str) -> str:
@@ -387,6 +431,146 @@ def trained_base(base: RunConfig, trained: str, mode: str, networks: Sequence[in
                                         "init.networks": tuple(networks)}))
 
 
+def trained_fingerprint(grid: "NetaifGrid") -> str:
+    """What a trained method's stages depend on beyond the reproduction's hash: its whole batch
+    RunConfig (init.path, mode, networks and assignment, and the network fields the mode
+    resolves), the stored networks' record, and their weights' bytes (a network retrained in
+    place is evaluated again). A different --trained, --trained-modes or --trained-networks
+    thus names other stages: recomputed, never read from the old ones."""
+    digest = hashlib.sha256(json.dumps({"run": grid.run.to_dict(), "source": grid.trained.source},
+                                       sort_keys=True, default=str).encode())
+    for name in ("w_ih", "w_hh", "w_ho", "position_ih", "position_hh", "position_ho", "uniselector_table",
+                 "shape_ids", "final_error_deg"):
+        digest.update(np.ascontiguousarray(getattr(grid.trained, name)).tobytes())
+    return digest.hexdigest()[:12]
+
+
+@dataclasses.dataclass
+class MethodRun:
+    """One method's share of a reproduction: its bisection state (brackets and points), its
+    frames (one per batch), its traces (NetAIF's default-case rows, where kept), the first
+    batch's stored meta, and how many batches and looks it took."""
+
+    state: bisection.Sequential
+    frames: list
+    traces: dict
+    first_meta: dict
+    batches: int
+    looks: int
+    stopped: bool
+
+
+def bisect_method(name: str, prefix: str, evaluate_batch, store: StageStore, cfg: ReproduceConfig,
+                  rule: bisection.SequentialRule, fig6: Sequence[Tuple[Cell, int]], log, over_budget,
+                  backend: str = "", keep_traces: bool = False) -> MethodRun:
+    """Tables 5-6 for one method by sequential bisection over every test's grid, and its Fig. 6
+    rows. Look by look, each open point (bisection.next_look) draws one more block of
+    cfg.bisection_block envs per robustness shape; the look's rows are cut into batches of
+    cfg.batch_envs, the last filled up with Fig. 6's rows still to run (Fig. 6 depends on no
+    decision), and once the bisection is done Fig. 6's rest runs in full batches.
+    evaluate_batch(rows, batch_no) -> (per-env result of those rows, meta to store). Each batch
+    is a stage of its own (PREFIX_batch_K, loaded on a rerun, refused if it holds other rows);
+    after each look every point so far is stored (PREFIX_points: n, interval, decision, CPU
+    seconds), so a killed reproduction loses at most one batch and a decided point is read
+    from stages/ alone. over_budget() True: no batch past the first is computed (stored ones
+    still load; open points become "stopped"), and a rerun with more budget goes on from there."""
+    state = bisection.sequential_start({t: getattr(cfg, TEST_GRID[t]) for t in TESTS})
+    filler = list(fig6)
+    frames, traces, first_meta = [], [], None
+    batch_no = look_no = 0
+    stopped = False
+    while True:
+        state, wanted = bisection.next_look(state, cfg.points_per_round)
+        if not wanted and not filler:
+            break
+        look_no += bool(wanted)
+        demand = [((test_cell(cfg, p.search, p.index), SHAPES.index(shape)), p.round) for p in wanted
+                  for shape in cfg.robustness_shapes for _ in range(cfg.bisection_block)]
+        size = -(-len(demand) // cfg.batch_envs) * cfg.batch_envs if demand else cfg.batch_envs
+        take = min(len(filler), size - len(demand))
+        rows = [row for row, _ in demand] + filler[:take]
+        rounds = [k for _, k in demand] + [0] * take
+        filler = filler[take:]
+        look = look_no if wanted else 0
+        look_frames = []
+        for first in range(0, len(rows), cfg.batch_envs):
+            batch_no += 1
+            batch, batch_rounds = rows[first:first + cfg.batch_envs], rounds[first:first + cfg.batch_envs]
+            stage = f"{prefix}_batch_{batch_no}"
+            stored = store.load(stage)
+            # The budget stops computing, never loading; each method's first batch always runs,
+            # so every method has a row in every table.
+            if stored is None and batch_no > 1 and over_budget():
+                stopped = True
+                break
+            if stored is None:
+                tested = sum(k > 0 for k in batch_rounds)
+                log(f"{name} batch {batch_no}" + (f" (look {look})" if look else "") + f": {len(batch)} envs, "
+                    f"{tested} in {len(wanted)} bisection point(s), {len(batch) - tested} of Fig. 6's")
+                wall_start, cpu_start = time.perf_counter(), cpu_seconds()
+                result, meta = evaluate_batch(batch, batch_no)
+                frame = results_frame(name, batch, result, batch_no, backend, look, batch_rounds)
+                # Traces of the default-case rows only: the convergence and reset plots read those.
+                arrays = {}
+                columns = [i for i, (cell, _) in enumerate(batch)
+                           if cell.experiment == "fig6" and cell.test == "default"]
+                if keep_traces and columns and "error_trace_deg" in result:
+                    arrays = {"error_trace_deg": result["error_trace_deg"][:, columns],
+                              "resets_per_chunk": result["resets_per_chunk"][:, columns],
+                              "shape_id": np.asarray([batch[i][1] for i in columns], np.int32)}
+                meta = {"method": name, "envs": len(batch), "look": look, **meta,
+                        "cost": {"wall_s": time.perf_counter() - wall_start, "cpu_s": cpu_seconds() - cpu_start}}
+                store.save(stage, meta, frame, arrays)
+            else:
+                frame, meta, arrays = stored
+                if not _rows_match(frame, batch):
+                    raise ConfigError(f"config field 'out' = {os.path.dirname(store.dir)!r} is not allowed: its stage "
+                                      f"{stage} holds other rows than this reproduction runs there (stages of "
+                                      "another version?); use another --out folder, or delete its stages/")
+                log(f"{name} batch {batch_no}: loaded (finished earlier)")
+            first_meta = first_meta or meta
+            frames.append(frame)
+            look_frames.append((frame, meta["cost"]["cpu_s"]))
+            if keep_traces and arrays:
+                traces.append(arrays)
+        if stopped:   # the look's points keep the envs of their finished looks
+            state = bisection.stop(state)
+            log(f"time budget reached: {name} stops before batch {batch_no} (open points are 'stopped', "
+                "Fig. 6's cells keep the envs they have)")
+            break
+        if wanted:
+            errors: Dict[Tuple[str, int], np.ndarray] = {}
+            cpu: Dict[Tuple[str, int], float] = {}
+            for frame, cpu_s in look_frames:   # a point's block may straddle two batches: draw order kept
+                tested = frame[frame["experiment"] != "fig6"]
+                for (test, index), group in tested.groupby(["test", "grid_index"], sort=False):
+                    key = (test, int(index))
+                    errors[key] = np.concatenate([errors.get(key, np.zeros(0)), group["final_error_deg"].to_numpy()])
+                    cpu[key] = cpu.get(key, 0.0) + cpu_s * len(group) / len(frame)
+            state = bisection.record(state, rule, errors, cpu)
+            store.save(f"{prefix}_points", {"method": name, "looks": look_no,
+                                            "brackets": {t: [b.passing, b.failing] for t, b in state.brackets.items()},
+                                            "points": [p.record() for p in state.points]})
+    trace = {"error_trace_deg": np.zeros((0, 0), np.float32), "resets_per_chunk": np.zeros((0, 0)), "cells": []}
+    if traces:
+        trace = {k: np.concatenate([t[k] for t in traces], axis=-1) for k in ("error_trace_deg", "resets_per_chunk")}
+        trace["cells"] = [("default", 0.0, int(s)) for t in traces for s in t["shape_id"]]
+    return MethodRun(state, frames, trace, first_meta or {}, batch_no, look_no, stopped)
+
+
+def point_records(cfg: ReproduceConfig, name: str, state: bisection.Sequential) -> List[dict]:
+    """Every point of one method's searches as a row the report and bisection_points.csv read:
+    the method, the test, its value and unit, plus bisection.Point.record()'s n, interval,
+    decision and CPU seconds."""
+    records = []
+    for point in state.points:
+        record = point.record()
+        test = record.pop("search")
+        records.append({"method": name, "test": test, "value": getattr(cfg, TEST_GRID[test])[point.index],
+                        "unit": TESTS[test][1], **record})
+    return records
+
+
 def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str], out_dir: str,
             log=None, trained: Optional[str] = None, trained_modes: Sequence[str] = (),
             trained_networks: Sequence[int] = ()) -> dict:
@@ -396,101 +580,43 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     networks picked among trained_networks (init.networks) where given."""
     import jax
     import pandas as pd
-    from netaif_jax import metrics
     log = log or (lambda msg: print(f"[reproduce] {msg}", file=sys.stderr, flush=True))
     wall_start = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
-    all_shapes = lambda cell: SHAPES  # noqa: E731
-    robust_shapes = lambda cell: cfg.robustness_shapes  # noqa: E731
-    fig6 = layout(fig6_cells(cfg), all_shapes, cfg.seeds)
-    tests = list(TESTS)
+    fig6 = layout(fig6_cells(cfg), lambda cell: SHAPES, cfg.seeds)
+    rule = sequential_rule(cfg, base.env.target_deg)
     store = StageStore(out_dir, resume_hash(cfg, base), log)
     earlier = store.load("walls")
     earlier_wall_s = sum(p["wall_s"] for p in earlier[1]["processes"]) if earlier else 0.0
-    frames, traces = [], {}
-    stopped_early = False
 
-    def round_rows(brackets):
-        """(proposals per test, rows) of the next bisection round of `brackets`."""
-        proposals = {t: bisection.propose(brackets[t], cfg.points_per_round) for t in tests}
-        cells = [test_cell(cfg, t, i) for t in tests for i in proposals[t]]
-        return proposals, layout(cells, robust_shapes, cfg.seeds)
+    def over_budget() -> bool:
+        # The budget covers the whole reproduction, earlier (interrupted) processes included.
+        return bool(cfg.time_budget_s) and earlier_wall_s + time.perf_counter() - wall_start > cfg.time_budget_s
 
-    def fresh_brackets():
-        return {t: bisection.start(getattr(cfg, TEST_GRID[t])) for t in tests}
+    def bisect(name, prefix, evaluate_batch, keep_traces=False) -> MethodRun:
+        return bisect_method(name, prefix, evaluate_batch, store, cfg, rule, fig6, log, over_budget,
+                             base.env.backend, keep_traces)
 
-    def bisect(name: str, stage_prefix: str, evaluate_rows):
-        """Tables 5-6 for one method: bisection rounds over every test's grid, round 1 also
-        carrying Fig. 6's rows. evaluate_rows(rows, round_no) -> (per-env result, stored meta);
-        each round is stored as it finishes (stage_prefix_round_K) and loaded on a rerun.
-        Returns (brackets per test, rounds, round-1 arrays, meta of the first round)."""
-        nonlocal stopped_early
-        brackets = fresh_brackets()
-        proposals, rows = round_rows(brackets)
-        rows = fig6 + rows
-        round_no, first_arrays, first_meta = 0, {}, None
-        while True:
-            round_no += 1
-            stage = f"{stage_prefix}_round_{round_no}"
-            stored = store.load(stage)
-            if stored is None:
-                log(f"{name} round {round_no}: {len(rows)} envs ({sum(len(p) for p in proposals.values())} "
-                    "bisection points)")
-                result, meta = evaluate_rows(rows, round_no)
-                frame = results_frame(name, rows, result, round_no, base.env.backend)
-                arrays = ({k: result[k][:, : len(fig6)] for k in ("error_trace_deg", "resets_per_chunk") if k in result}
-                          if round_no == 1 else {})
-                store.save(stage, {"envs": len(rows), **meta}, frame, arrays)
-            else:
-                log(f"{name} round {round_no}: loaded (finished earlier)")
-                frame, meta, arrays = stored
-            frames.append(frame)
-            if round_no == 1:
-                first_arrays, first_meta = dict(arrays), meta
-            tested = frame[frame["experiment"] != "fig6"]
-            for t in tests:
-                mine = tested[tested["test"] == t]
-                indices = proposals[t]
-                passed = [metrics.accuracy_pct(mine[mine["grid_index"] == i]["final_error_deg"].to_numpy(),
-                                               base.env.target_deg) >= cfg.accuracy_threshold_pct for i in indices]
-                brackets[t] = bisection.update(brackets[t], indices, passed)
-            if all(b.done for b in brackets.values()):
-                break
-            # The budget covers the whole reproduction, earlier (interrupted) processes included.
-            if cfg.time_budget_s and earlier_wall_s + time.perf_counter() - wall_start > cfg.time_budget_s:
-                stopped_early = True
-                log(f"time budget reached: {name}'s bisection stops with open brackets")
-                break
-            proposals, rows = round_rows(brackets)
-        return brackets, round_no, first_arrays, first_meta
-
-    # NetAIF: every round of every test (and Fig. 6) in one compiled program pair. Its largest
-    # batch is round 1's, which also carries Fig. 6.
-    batch_envs = len(fig6) + len(round_rows(fresh_brackets())[1])
+    # NetAIF: every batch of every method at one compiled size (init + chunk programs).
     totals = store.load("netaif_totals")
-    netaif = NetaifGrid(cfg, base, batch_envs, log, counters=totals[1] if totals else None)
+    netaif = NetaifGrid(cfg, base, cfg.batch_envs, log, counters=totals[1] if totals else None)
 
-    def netaif_rows(rows, round_no):
-        result = netaif.evaluate(rows, round_no, f"NetAIF round {round_no}")
+    def netaif_batch(rows, batch_no):
+        result = netaif.evaluate(rows, batch_no, f"NetAIF batch {batch_no}")
         store.save("netaif_totals", {**netaif.counters(), "device": jax.devices()[0].device_kind})
         return result, {}
 
-    brackets, round_no, traces, _ = bisect("NetAIF", "netaif", netaif_rows)
-    traces["cells"] = [(c.test, c.deviation, s) for c, s in fig6]
-    brackets_by_method = {"NetAIF": brackets}
-    rounds_by_method = {"NetAIF": round_no}
+    runs = {"NetAIF": bisect("NetAIF", "netaif", netaif_batch, keep_traces=True)}
     methods = {"NetAIF": {"method": "NetAIF", "summary": {}, "wall_s": netaif.run_s, "compile_s": netaif.compile_s}}
     # The trained-controller protocol: the same rows, each env starting from its stored network.
     for mode in trained_modes if trained else ():
         name = trained_method_name(mode)
-        grid = NetaifGrid(cfg, trained_base(base, trained, mode, trained_networks), batch_envs, log)
-        fingerprint = hashlib.sha256(json.dumps(grid.trained.source, sort_keys=True, default=str).encode()).hexdigest()[:12]
+        grid = NetaifGrid(cfg, trained_base(base, trained, mode, trained_networks), cfg.batch_envs, log)
 
-        def trained_rows(rows, round_no, grid=grid, name=name):
-            return grid.evaluate(rows, round_no, f"{name} round {round_no}"), {"source": grid.trained.source["path"]}
+        def trained_batch(rows, batch_no, grid=grid, name=name):
+            return grid.evaluate(rows, batch_no, f"{name} batch {batch_no}"), {"source": grid.trained.source["path"]}
 
-        brackets_by_method[name], rounds_by_method[name], _, _ = bisect(name, f"netaif_trained_{mode}_{fingerprint}",
-                                                                        trained_rows)
+        runs[name] = bisect(name, f"netaif_trained_{mode}_{trained_fingerprint(grid)}", trained_batch)
         methods[name] = {"method": name, "summary": {"init": grid.run.init.to_dict() | {"source": "see config.json"},
                                                      "redraws": grid.run.network.redraws},
                          "wall_s": grid.run_s, "compile_s": grid.compile_s}
@@ -498,36 +624,43 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
     # their own Tables 5-6 bisection.
     for index, run_dir in enumerate([None] + list(baseline_dirs)):
         stage, fingerprint = baseline_stage(index, run_dir)
-        prefix = f"{stage}_{fingerprint}"   # a retrained run in the same folder is evaluated again
 
-        def baseline_rows(rows, round_no, run_dir=run_dir):
-            result, info = evaluate_baseline(run_dir, cfg, base, rows, log, batch_no=round_no - 1)
+        def baseline_batch(rows, batch_no, run_dir=run_dir):
+            result, info = evaluate_baseline(run_dir, cfg, base, rows, log, batch_no=batch_no - 1, size=cfg.batch_envs)
             return result, {"name": "PD" if run_dir is None else info["method"].upper(), "info": info}
 
         name = "PD" if run_dir is None else _method_name(run_dir)
-        method_brackets, method_rounds, _, meta = bisect(name, prefix, baseline_rows)
-        brackets_by_method[name] = method_brackets
-        rounds_by_method[name] = method_rounds
-        methods[name] = meta["info"]
-    table = pd.concat(frames, ignore_index=True)
+        # A retrained run in the same folder is evaluated again (its fingerprint changes).
+        runs[name] = bisect(name, f"{stage}_{fingerprint}", baseline_batch)
+        methods[name] = runs[name].first_meta["info"]
+    table = pd.concat([frame for run in runs.values() for frame in run.frames], ignore_index=True)
     table.to_parquet(os.path.join(out_dir, "results.parquet"), index=False)
+    points = {name: point_records(cfg, name, run.state) for name, run in runs.items()}
+    pd.DataFrame([r for rs in points.values() for r in rs]).to_csv(os.path.join(out_dir, "bisection_points.csv"),
+                                                                   index=False)
     from netaif_jax import topology
     from netaif_jax.config import n_channels
     counts = topology.build(base.network, n_channels(), n_channels()).counts()
     deploy = run_deploy_bench(cfg, out_dir, log, store)
     videos = render_videos(cfg, base, out_dir, log, store)
-    # Where NetAIF's rounds ran: a resumed run (say, rendering the videos) may run elsewhere.
+    # Where NetAIF's batches ran: a resumed run (say, rendering the videos) may run elsewhere.
     device = store.load("netaif_totals")[1]["device"]
     # Wall time summed over every process that worked on this reproduction.
     processes = (earlier[1]["processes"] if earlier else []) + [
         {"wall_s": time.perf_counter() - wall_start, "device": jax.devices()[0].device_kind}]
     store.save("walls", {"processes": processes})
+    netaif_run = runs["NetAIF"]
     return {
-        "table": table, "traces": traces, "brackets": brackets, "stopped_early": stopped_early,
-        "brackets_by_method": brackets_by_method, "rounds_by_method": rounds_by_method,
-        "rounds": round_no, "methods": methods, "counts": counts, "deploy": deploy,
+        "table": table, "traces": netaif_run.traces, "brackets": netaif_run.state.brackets,
+        "stopped_early": any(run.stopped for run in runs.values()),
+        "brackets_by_method": {name: run.state.brackets for name, run in runs.items()},
+        "points_by_method": points, "rule": rule,
+        "looks_by_method": {name: run.looks for name, run in runs.items()},
+        "batches_by_method": {name: run.batches for name, run in runs.items()},
+        "rounds": max([p.round for p in netaif_run.state.points], default=0),
+        "methods": methods, "counts": counts, "deploy": deploy, "costs": list(store.ledger.values()),
         "flops_network_per_iteration": netaif.flops_network_per_iteration,
-        "compiles": netaif.compiles + len(methods) - 1, "batch_envs": batch_envs,
+        "compiles": netaif.compiles + len(methods) - 1, "batch_envs": cfg.batch_envs,
         "netaif_env_iterations": netaif.env_iterations, "netaif_run_s": netaif.run_s,
         "netaif_compile_s": netaif.compile_s, "wall_s": sum(p["wall_s"] for p in processes),
         "processes": processes,
@@ -546,7 +679,7 @@ def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log, store: Optional[St
     if stored is not None:
         log("deployment timing: loaded (finished earlier)")
         return stored[1]
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), cpu_seconds()
     # The NumPy runtime is what is timed; its artifact builder must not claim the GPU this
     # process already holds.
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
@@ -557,6 +690,8 @@ def run_deploy_bench(cfg: ReproduceConfig, out_dir: str, log, store: Optional[St
     log(f"deployment timing ({cfg.deploy_steps} steps x {cfg.deploy_repeats}) in {time.perf_counter() - start:.0f} s")
     with open(path) as f:
         result = json.load(f)
+    result["method"] = "Table 8 timing"
+    result["cost"] = {"wall_s": time.perf_counter() - start, "cpu_s": cpu_seconds() - cpu_start}
     if store is not None:
         store.save("deploy", result)
     return result
@@ -576,14 +711,15 @@ def render_videos(cfg: ReproduceConfig, base: RunConfig, out_dir: str, log, stor
     frames = max(f for f in range(1, 41) if cfg.iterations % f == 0)
     run = base.replace(**{"iterations": cfg.iterations, "env.case": "default", "env.deviation": 0.0,
                           "seed": cfg.seed, "tolerance_deg": cfg.tolerance_deg})
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), cpu_seconds()
     try:
         gifs = video.write_gifs(run, out_dir, frames=frames, seed=cfg.seed)
     except RenderUnavailable as error:
         log(f"videos: skipped: {error}")
         return {"skipped": str(error)}
     result = {"gifs": {shape: os.path.basename(path) for shape, path in gifs.items()}, "frames": frames,
-              "iterations": cfg.iterations}
+              "iterations": cfg.iterations, "method": "videos",
+              "cost": {"wall_s": time.perf_counter() - start, "cpu_s": cpu_seconds() - cpu_start}}
     store.save("video", result)
     log(f"videos: {len(gifs)} GIFs of {frames} frames in {time.perf_counter() - start:.0f} s")
     return result

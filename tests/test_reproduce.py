@@ -51,7 +51,10 @@ def _table_rows(section: str):
 def test_report_has_every_table_numeric(tiny_report):
     out, text = tiny_report
     assert "tiny size" in text   # the report says what size produced it
-    for heading in SECTIONS:
+    for heading in SECTIONS + ("### Bisection points", "## CPU per stage"):
+        line = next(line for line in text.splitlines() if line.startswith(heading))
+        assert "native MuJoCo physics" in line or "no physics" in line, line   # every heading names its physics
+    for heading in SECTIONS + ("### Bisection points", "## CPU per stage"):
         rows = _table_rows(_section(text, heading))
         assert rows, f"{heading}: no table"
         for row in rows:
@@ -137,6 +140,10 @@ def test_reproduce_config_errors_name_field_value_and_rule(capsys, tmp_path):
         reproduce.preset("tiny", deviations=(0.0, 0.5))
     with pytest.raises(ConfigError, match="'location_noise_m'.*strictly increasing"):
         reproduce.preset("tiny", location_noise_m=(0.05, 0.01))
+    with pytest.raises(ConfigError, match="'bisection_cap' = 100.*multiple of bisection_block=32"):
+        reproduce.preset("tiny", bisection_block=32, bisection_cap=100)
+    with pytest.raises(ConfigError, match="'bisection_alpha' = 0.6"):
+        reproduce.preset("tiny", bisection_alpha=0.6)
     code = main(["reproduce", "--size", "tiny", "--baselines", "no/such/run", "--out", str(tmp_path / "r")])
     err = capsys.readouterr().err
     assert code == 2 and "'baselines' = 'no/such/run'" in err and "summary.json" in err
@@ -161,8 +168,11 @@ def test_per_env_case_and_deviation_match_the_config_path():
 
 def test_an_interrupted_reproduction_resumes_with_the_same_numbers(tiny_report, tmp_path, capsys):
     """Copy the finished tiny run, drop its PD stage and report (as if killed after NetAIF),
-    rerun: NetAIF's rounds and the deployment timing load from stages/, only PD recomputes,
-    and every stored result equals the uninterrupted run's. A different config is refused."""
+    rerun with the trained networks named explicitly (--trained-networks 0 1 2: the same
+    networks its default picks, but another option): NetAIF's batches and the deployment
+    timing load from stages/, PD and the trained protocol recompute (the trained stages of the
+    other option are never read), and every stored result equals the uninterrupted run's.
+    A different config is refused."""
     import shutil
     import pandas as pd
     from experiments.cli.main import main
@@ -177,18 +187,99 @@ def test_an_interrupted_reproduction_resumes_with_the_same_numbers(tiny_report, 
     capsys.readouterr()
     with open(os.path.join(out, "config.json")) as f:
         trained = json.load(f)["trained"]
-    assert main(["reproduce", "--size", "tiny", "--out", copy, "--trained", trained, "--trained-modes", "frozen"]) == 0
+    assert main(["reproduce", "--size", "tiny", "--out", copy, "--trained", trained, "--trained-modes", "frozen",
+                 "--trained-networks", "0", "1", "2"]) == 0
     log = capsys.readouterr().err
-    assert "NetAIF round 1: loaded" in log and "deployment timing: loaded" in log
-    assert "NetAIF trained (frozen) round 1: loaded" in log
+    assert "NetAIF batch 1: loaded" in log and "NetAIF batch 2: loaded" in log and "deployment timing: loaded" in log
     assert "videos: loaded" in log or "videos: skipped" in log
-    assert "NetAIF grid programs compiled" not in log      # no NetAIF work was redone
+    assert "NetAIF grid programs compiled for" in log and log.count("NetAIF grid programs compiled") == 1  # trained only
+    assert "NetAIF trained (frozen) batch 1 (look 1):" in log and "NetAIF trained (frozen) batch 1: loaded" not in log
     assert re.search(r"pd: \d+ envs x \d+ iterations", log)  # the missing stage was
+    trained_stages = {n.rsplit("_batch_", 1)[0] for n in os.listdir(os.path.join(copy, "stages"))
+                      if n.startswith("netaif_trained_frozen_") and "_batch_" in n}
+    assert len(trained_stages) == 2            # the first option's stages and this one's, side by side
     key = ["method", "experiment", "test", "case", "deviation", "value", "grid_index", "filter_case", "shape", "round"]
     first = pd.read_parquet(os.path.join(out, "results.parquet")).sort_values(key, kind="stable").reset_index(drop=True)
     again = pd.read_parquet(os.path.join(copy, "results.parquet")).sort_values(key, kind="stable").reset_index(drop=True)
     pd.testing.assert_frame_equal(first, again)
-    assert os.path.exists(os.path.join(copy, "REPORT.md"))
+    with open(os.path.join(copy, "REPORT.md")) as f:
+        text = f.read()
+    assert "## CPU per stage" in text and "| **total**" in text and "### Bisection points" in text
     code = main(["reproduce", "--size", "tiny", "--seeds", "2", "--out", copy, "--trained", trained,
                  "--trained-modes", "frozen"])
     assert code == 2 and "'out'" in capsys.readouterr().err
+
+
+# ----- the sequential driver on synthetic draws (no env, no JAX: the batches' contents are data) ----
+def _synthetic_batch(calls, kill_at=None):
+    """evaluate_batch for reproduce.bisect_method: Fig. 6's rows and levels meant to pass get
+    errors of ~0.01 deg, a location test's upper level ~30 deg (fails at once). kill_at: the
+    batch number at which the process 'dies' (raises) before storing anything."""
+    def evaluate_batch(rows, batch_no):
+        if batch_no == kill_at:
+            raise KeyboardInterrupt(f"killed in batch {batch_no}")
+        calls.append(batch_no)
+        rng = np.random.default_rng(batch_no)
+        failing = np.asarray([c.experiment != "fig6" and c.test.startswith("location") and c.grid_index == 1
+                              for c, _ in rows])
+        errors = np.where(failing, 30.0 + rng.uniform(-1, 1, len(rows)), 0.01 * rng.uniform(0.5, 1.5, len(rows)))
+        return {"final_error_deg": errors, "converged": errors < 0.5, "failed": np.zeros(len(rows), bool),
+                "iterations_to_convergence": np.where(errors < 0.5, 10, -1)}, {}
+    return evaluate_batch
+
+
+def _drive(out, calls, kill_at=None, over_budget=lambda: False):
+    # 40 envs per look and point over 10 tests: a look spans two 256-env batches; 1,200 Fig. 6
+    # rows outlast the bisection, so later batches are Fig. 6's alone. A pass needs 4 looks.
+    cfg = reproduce.preset("tiny", seeds=100, bisection_block=40, bisection_cap=160, batch_envs=256)
+    store = reproduce.StageStore(out, "synthetic", lambda m: None)
+    fig6 = reproduce.layout(reproduce.fig6_cells(cfg), lambda cell: reproduce.SHAPES, cfg.seeds)
+    run = reproduce.bisect_method("M", "m", _synthetic_batch(calls, kill_at), store, cfg,
+                                  reproduce.sequential_rule(cfg, 45.0), fig6, lambda m: None, over_budget)
+    return cfg, store, fig6, run
+
+
+def test_the_sequential_driver_stops_points_packs_batches_and_a_kill_loses_one_batch(tmp_path):
+    import pandas as pd
+    calls = []
+    cfg, store, fig6, run = _drive(str(tmp_path / "whole"), calls)
+    points = {(p.search, p.index): p for p in run.state.points}
+    for test in reproduce.TESTS:   # location: index 1 fails in one look, index 0 passes; orientation: 1 passes
+        if test.startswith("location"):
+            assert points[(test, 1)].decision == "fail" and points[(test, 1)].looks == 1
+            assert points[(test, 0)].decision == "pass" and points[(test, 0)].looks == 4
+            assert run.state.brackets[test] == reproduce.bisection.Bracket(0, 1)
+        else:
+            assert points[(test, 1)].decision == "pass" and len(points[(test, 1)].errors_deg) == 160
+    assert run.looks == 5 and run.batches == 12 and calls == list(range(1, 13))
+    table = pd.concat(run.frames, ignore_index=True)
+    assert (table["experiment"] == "fig6").sum() == len(fig6)   # every Fig. 6 row once, as filler
+    assert all(len(f) == cfg.batch_envs for f in run.frames[:2])  # look 1: 400 envs + 112 Fig. 6 rows
+    assert set(run.frames[-1]["experiment"]) == {"fig6"} and (run.frames[-1]["look"] == 0).all()
+    # Every point is readable from stages/ alone: n, interval, decision, CPU seconds.
+    stored = {(r["search"], r["index"]): r for r in store.load("m_points")[1]["points"]}
+    assert {k: (r["n"], r["decision"]) for k, r in stored.items()} == \
+        {k: (len(p.errors_deg), p.decision) for k, p in points.items()}
+    assert all(r["low_pct"] is not None and r["cpu_s"] >= 0 for r in stored.values())
+    assert all("cost" in store.load(f"m_batch_{k}")[1] for k in range(1, 13))
+
+    # Killed in batch 7: batches 1-6 are stored, a rerun computes 7-12 only, same decisions.
+    killed = str(tmp_path / "killed")
+    with pytest.raises(KeyboardInterrupt):
+        _drive(killed, [], kill_at=7)
+    again = []
+    _, _, _, resumed = _drive(killed, again)
+    assert again == list(range(7, 13))
+    assert [p.record() | {"cpu_s": 0} for p in resumed.state.points] == \
+        [p.record() | {"cpu_s": 0} for p in run.state.points]
+    pd.testing.assert_frame_equal(pd.concat(resumed.frames, ignore_index=True), table)
+
+    # A time budget stops computing after look 1 (open points "stopped"); a rerun with more
+    # budget goes on from there to the uninterrupted run's results.
+    budget = str(tmp_path / "budget")
+    _, _, _, budgeted = _drive(budget, calls := [], over_budget=lambda: len(calls) >= 2)
+    assert budgeted.stopped and calls == [1, 2] and len(budgeted.frames) == 2
+    assert {p.decision for p in budgeted.state.points} == {"fail", "stopped"}
+    _, _, _, finished = _drive(budget, calls := [])
+    assert calls == list(range(3, 13)) and not finished.stopped
+    pd.testing.assert_frame_equal(pd.concat(finished.frames, ignore_index=True), table)

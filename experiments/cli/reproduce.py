@@ -49,9 +49,12 @@ def add_commands(sub) -> None:
     p.add_argument("--trained-networks", dest="trained_networks", type=int, nargs="*", default=[], metavar="I",
                    help="the stored networks the trained protocol deploys from (init.networks; e.g. the "
                         "choice of scripts/experiment3_select.py); default all, by init.assignment")
-    p.add_argument("--seeds", type=int, default=0, help="envs per shape and grid point (overrides the preset)")
+    p.add_argument("--seeds", type=int, default=0,
+                   help="Fig. 6 / Tables 1-4 envs per shape and cell (overrides the preset; Tables 5-6 draw "
+                        "bisection_block to bisection_cap per shape and point, sequentially)")
     p.add_argument("--iterations", type=int, default=0, help="iterations per run (overrides the preset)")
     p.add_argument("--time-budget", dest="time_budget", type=float, default=0.0,
-                   help="seconds, summed over the processes of a resumed reproduction; no new bisection round "
-                        "starts after it (open brackets are reported)")
+                   help="seconds, summed over the processes of a resumed reproduction; no batch past each "
+                        "method's first is computed after it (open points are reported as stopped); rerun "
+                        "with more to go on")
     p.set_defaults(func=cmd_reproduce)
