@@ -93,6 +93,8 @@ def train(method: Method, env, seed: int, overrides: Dict, directory: str, segme
     hyper = with_epochs(rl.hyperparameters(method, overrides), segment_steps)
     plan = segment_plan(method, hyper, 0)
     recorded_hyper = json.loads(json.dumps(dict(hyper, network=dict(hyper.get("network") or {})), default=str))
+    from baselines import models
+    models.check_network(method, hyper.get("network") or {})   # names a wrong field before compiling
     loop = method.agent.make_loop(method, env, hyper, seed)
     record = {"format": FORMAT, "method": method.name, "hyperparameters": recorded_hyper,
               "env": env.config.to_dict(), "seed": int(seed), "env_steps_per_epoch": loop.env_steps_per_epoch}

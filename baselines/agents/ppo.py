@@ -79,8 +79,6 @@ def training_plan(hyper: Dict) -> Dict:
 def make_loop(method, env, hyper: Dict, seed: int):
     """The run's loop (baselines/agents/ppo_loop.py) with the env's own domain randomization."""
     from baselines.agents import ppo_loop
-    from baselines import models
-    models.check_network(method, hyper.get("network") or {})
     return ppo_loop.Loop(env, hyper, seed, randomization_fn=env.brax_randomization_fn())
 
 

@@ -2,11 +2,14 @@
 
     scripts/queue/lowprio.sh python scripts/queue/run_queue.py scripts/queue/jobs.json
 
-jobs.json: {"segment_s": 840, "lanes": [[job, ...], ...]}, a job being
-{"label": "...", "cmd": ["netaif", "rl-grid", ...]}. Each lane runs its jobs in order, pinned
-to its own core (`taskset -c LANE`: two single-core processes train more per second than two
-that share both cores), each job as a sequence of processes given `--stop-after-s segment_s`:
-exit 75 means "stopped after an epoch, run me again", 0 means done, anything else is a
+jobs.json: {"segment_s": 840, "lanes": [[job, ...], ...], "pinned": N}, a job being
+{"label": "...", "cmd": ["netaif", "rl-grid", ...], "stop": "flag" | "timeout"}. Each lane runs
+its jobs in order; the first `pinned` lanes (default: all) each on its own core (`taskset -c
+LANE`: two single-core processes train more per second than two that share both cores), the
+rest unpinned. A job runs as a sequence of processes: with "stop": "flag" (the default) each
+is given `--stop-after-s segment_s`, and exit 75 means "stopped after an epoch, run me again";
+with "timeout" (a command whose stages survive a kill, such as `netaif reproduce`) each is
+killed after segment_s (exit 124 means "run me again"). 0 means done; anything else is a
 failure (retried twice, then the lane moves on). A job marked done in runs/queue/done/ is
 skipped, so the queue itself resumes. Touch runs/queue/STOP to end every lane after its
 current process.
@@ -42,17 +45,17 @@ def _ledger(label: str, start: float, end: float, cpu_s: float, code: int) -> No
                     f"{time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime(end))}\t{end - start:.0f}\t{cpu_s:.0f}\t{code}\n")
 
 
-def _process(cmd, core: int, log_path: str):
-    """Runs one process pinned to `core`; returns (exit status, its CPU seconds)."""
-    # Children's rusage is cumulative per parent; threads share the parent, so take it under the lock.
+def _process(cmd, core, log_path: str):
+    """Runs one process (pinned to `core` unless None); returns (exit status, its CPU seconds)."""
+    pin = [] if core is None else ["taskset", "-c", str(core)]
     with open(log_path, "a") as log:
-        proc = subprocess.Popen(["taskset", "-c", str(core)] + cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
-        _, status, usage = os.wait4(proc.pid, 0)
+        proc = subprocess.Popen(pin + cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
+        _, status, usage = os.wait4(proc.pid, 0)   # this child's own rusage, whatever other lanes do
     code = os.waitstatus_to_exitcode(status)
     return code, usage.ru_utime + usage.ru_stime
 
 
-def lane(core: int, jobs, segment_s: float) -> None:
+def lane(core, jobs, segment_s: float) -> None:
     for job in jobs:
         label = job["label"]
         done_file = os.path.join(STATE, "done", label)
@@ -61,13 +64,15 @@ def lane(core: int, jobs, segment_s: float) -> None:
         failures = 0
         while not os.path.exists(os.path.join(STATE, "STOP")):
             start = time.time()
-            code, cpu_s = _process(job["cmd"] + ["--stop-after-s", str(segment_s)], core,
-                                   os.path.join(STATE, "logs", f"{label}.log"))
+            by_timeout = job.get("stop", "flag") == "timeout"
+            cmd = (["timeout", "--signal=TERM", "--kill-after=30", str(int(segment_s))] + job["cmd"] if by_timeout
+                   else job["cmd"] + ["--stop-after-s", str(segment_s)])
+            code, cpu_s = _process(cmd, core, os.path.join(STATE, "logs", f"{label}.log"))
             _ledger(label, start, time.time(), cpu_s, code)
             if code == 0:
                 open(done_file, "w").close()
                 break
-            if code != STOPPED:
+            if code != (124 if by_timeout else STOPPED):
                 failures += 1
                 if failures > 2:
                     print(f"[queue] {label}: failed 3 times (exit {code}); see runs/queue/logs", flush=True)
@@ -80,7 +85,9 @@ def main(path: str) -> int:
     os.makedirs(os.path.join(STATE, "done"), exist_ok=True)
     os.makedirs(os.path.join(STATE, "logs"), exist_ok=True)
     cores = sorted(os.sched_getaffinity(0))
-    threads = [threading.Thread(target=lane, args=(cores[i % len(cores)], jobs, float(spec.get("segment_s", 840))))
+    pinned = int(spec.get("pinned", len(spec["lanes"])))
+    threads = [threading.Thread(target=lane, args=(cores[i % len(cores)] if i < pinned else None, jobs,
+                                                   float(spec.get("segment_s", 840))))
                for i, jobs in enumerate(spec["lanes"])]
     for t in threads:
         t.start()
