@@ -169,6 +169,9 @@ class PhysicsConfig:
         check_range("physics.motor_strength", self.motor_strength, 0.0, 10.0, low_inclusive=False)
 
 
+CIRCLE_CONVENTIONS = ("through_start", "centred")
+
+
 @dataclasses.dataclass(frozen=True)
 class DisturbanceConfig:
     """Valve motion and sensor noise (paper Tables 5-6). Zero means off."""
@@ -180,10 +183,22 @@ class DisturbanceConfig:
     orientation_walk_speed_deg_s: float = 0.0     # random walk of the valve axis tilt
     location_noise_m: float = 0.0                 # Gaussian sd on the observed valve position
     orientation_noise_deg: float = 0.0            # Gaussian sd on the observed valve angle and tilt
+    # The paper gives each motion one number ("circular 5 cm at 0.1 Hz", "random walk 0.2 m/s"),
+    # not its shape; two readings each (docs/robustness/README.md quotes its words):
+    # circle_convention: "through_start", a circle of radius amplitude through the start pose (the
+    # largest deviation is twice the amplitude), or "centred", a circle of radius amplitude about
+    # the start pose (the largest deviation is the amplitude; the 2 s ramp spirals out to it).
+    circle_convention: str = "through_start"
+    # walk_persistence_s: 0, a fresh random direction every control step (a jitter whose net drift
+    # is small), or > 0, a direction that itself turns as a random walk with this correlation time
+    # (s): the valve drifts at the walk's speed, changing course over about this long.
+    walk_persistence_s: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            check_range(f"disturbance.{f.name}", getattr(self, f.name), 0.0)
+            if f.name != "circle_convention":
+                check_range(f"disturbance.{f.name}", getattr(self, f.name), 0.0)
+        check_choice("disturbance.circle_convention", self.circle_convention, CIRCLE_CONVENTIONS)
         check_range("disturbance.location_circle_amplitude_m", self.location_circle_amplitude_m, 0.0, 0.5)
         check_range("disturbance.orientation_circle_amplitude_deg", self.orientation_circle_amplitude_deg, 0.0, 60.0)
 

@@ -176,7 +176,7 @@ class ValveEnv(Env):
             "shape_id": self.shape_id(model),
             "target_angle_rad": target,
             "failed": jnp.zeros(()),
-            "motion": perturbation.init_motion(),
+            "motion": perturbation.init_motion(cfg.disturbance),
             "previous_action": jnp.zeros(ACTION_SIZE),
         }
         info.update(self._measure(data, obs_key, info["target_angle_rad"]))

@@ -54,21 +54,33 @@ class Disturbance:
         self.rng = rng
         self.walk_location_m = np.zeros(3)
         self.walk_tilt_rad = np.zeros(2)
+        self.walk_location_direction = np.zeros(3)   # persistent walk only (walk_persistence_s > 0)
+        self.walk_tilt_direction = np.zeros(2)
         self.kalman = None
 
     def motion(self, time_s: float):
         """perturbation.step_motion: (location offset m [3], tilt rad [2]) at time_s."""
         c = self.cfg
-        self.walk_location_m = self.walk_location_m + c.location_walk_speed_m_s * self.dt_s * _unit(
-            self.rng.standard_normal(3))
-        self.walk_tilt_rad = self.walk_tilt_rad + c.orientation_walk_speed_deg_s * DEG * self.dt_s * _unit(
-            self.rng.standard_normal(2))
+        if c.walk_persistence_s > 0:   # perturbation._turn
+            def turn(direction):
+                if not np.any(direction):
+                    return _unit(self.rng.standard_normal(direction.shape))
+                return _unit(direction + np.sqrt(2 * self.dt_s / c.walk_persistence_s)
+                             * self.rng.standard_normal(direction.shape))
+            self.walk_location_direction = turn(self.walk_location_direction)
+            self.walk_tilt_direction = turn(self.walk_tilt_direction)
+            loc_dir, tilt_dir = self.walk_location_direction, self.walk_tilt_direction
+        else:
+            loc_dir, tilt_dir = _unit(self.rng.standard_normal(3)), _unit(self.rng.standard_normal(2))
+        self.walk_location_m = self.walk_location_m + c.location_walk_speed_m_s * self.dt_s * loc_dir
+        self.walk_tilt_rad = self.walk_tilt_rad + c.orientation_walk_speed_deg_s * DEG * self.dt_s * tilt_dir
         omega = 2.0 * np.pi * c.circle_frequency_hz
         ramp = min(max(time_s / RAMP_S, 0.0), 1.0)
-        circle = np.asarray([np.cos(omega * time_s) - 1.0, np.sin(omega * time_s)])
+        through = 1.0 if c.circle_convention == "through_start" else 0.0
+        circle = np.asarray([np.cos(omega * time_s) - through, np.sin(omega * time_s)])
         location = self.walk_location_m + np.concatenate([c.location_circle_amplitude_m * ramp * circle, [0.0]])
         tilt = self.walk_tilt_rad + c.orientation_circle_amplitude_deg * DEG * ramp * np.asarray(
-            [np.sin(omega * time_s), 1.0 - np.cos(omega * time_s)])
+            [np.sin(omega * time_s), through - np.cos(omega * time_s)])
         return location, tilt
 
     @staticmethod

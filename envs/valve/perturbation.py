@@ -32,6 +32,8 @@ class DisturbanceValues(NamedTuple):
     location_noise_m: jax.Array
     orientation_noise_deg: jax.Array
     circle_frequency_hz: float
+    circle_convention: str = "through_start"   # static, as in DisturbanceConfig
+    walk_persistence_s: float = 0.0             # static
 
 
 def scaled(cfg: DisturbanceConfig, gain: jax.Array) -> DisturbanceValues:
@@ -41,12 +43,26 @@ def scaled(cfg: DisturbanceConfig, gain: jax.Array) -> DisturbanceValues:
     picks its point, so one compiled program serves every grid point (values are data).
     """
     return DisturbanceValues(**{name: getattr(cfg, name) * gain[i] for i, name in enumerate(SCALED_FIELDS)},
-                             circle_frequency_hz=cfg.circle_frequency_hz)
+                             circle_frequency_hz=cfg.circle_frequency_hz, circle_convention=cfg.circle_convention,
+                             walk_persistence_s=cfg.walk_persistence_s)
 
 
-def init_motion() -> dict:
-    """Disturbance state of one environment: random-walk offsets (location m [3], tilt rad [2])."""
-    return {"walk_location_m": jnp.zeros(3), "walk_tilt_rad": jnp.zeros(2)}
+def init_motion(cfg=None) -> dict:
+    """Disturbance state of one environment: random-walk offsets (location m [3], tilt rad [2]),
+    and with a persistent walk (cfg.walk_persistence_s > 0) the walks' unit directions [3], [2]
+    (zero: the first step draws them). cfg: a DisturbanceConfig, or None for the default."""
+    motion = {"walk_location_m": jnp.zeros(3), "walk_tilt_rad": jnp.zeros(2)}
+    if cfg is not None and cfg.walk_persistence_s > 0:  # static: today's walk carries nothing more
+        motion.update(walk_location_direction=jnp.zeros(3), walk_tilt_direction=jnp.zeros(2))
+    return motion
+
+
+def _turn(direction: jax.Array, key: jax.Array, dt_s: float, persistence_s: float) -> jax.Array:
+    """A unit direction after one step of a random walk on directions with correlation time
+    persistence_s (s); a zero direction (the first step) becomes a random one."""
+    kick = jnp.sqrt(2.0 * dt_s / persistence_s) * jax.random.normal(key, direction.shape)
+    fresh = jnp.all(direction == 0)
+    return _unit(jnp.where(fresh, jax.random.normal(jax.random.fold_in(key, 1), direction.shape), direction + kick))
 
 
 def _unit(v: jax.Array) -> jax.Array:
@@ -56,22 +72,31 @@ def _unit(v: jax.Array) -> jax.Array:
 def step_motion(motion: dict, rng: jax.Array, time_s: jax.Array, dt_s: float, cfg):
     """Advances the valve motion by dt. Returns (new motion state, location offset m [3], tilt rad [2]).
 
-    Circular motions run on a circle of radius = amplitude that passes through the start pose;
-    random walks move `speed * dt` per step in a fresh random direction. cfg: a
-    DisturbanceConfig or DisturbanceValues.
+    Circular motions run on a circle of radius = amplitude that passes through the start pose
+    (circle_convention "through_start") or is centred on it ("centred"); random walks move
+    `speed * dt` per step in a fresh random direction, or (walk_persistence_s > 0) in a
+    direction that turns slowly. cfg: a DisturbanceConfig or DisturbanceValues.
     """
     k_loc, k_tilt = jax.random.split(rng)
-    walk_loc = motion["walk_location_m"] + cfg.location_walk_speed_m_s * dt_s * _unit(
-        jax.random.normal(k_loc, (3,)))
-    walk_tilt = motion["walk_tilt_rad"] + cfg.orientation_walk_speed_deg_s * DEG * dt_s * _unit(
-        jax.random.normal(k_tilt, (2,)))
+    new = {}
+    if cfg.walk_persistence_s > 0:   # static
+        loc_dir = _turn(motion["walk_location_direction"], k_loc, dt_s, cfg.walk_persistence_s)
+        tilt_dir = _turn(motion["walk_tilt_direction"], k_tilt, dt_s, cfg.walk_persistence_s)
+        new.update(walk_location_direction=loc_dir, walk_tilt_direction=tilt_dir)
+    else:
+        loc_dir, tilt_dir = _unit(jax.random.normal(k_loc, (3,))), _unit(jax.random.normal(k_tilt, (2,)))
+    walk_loc = motion["walk_location_m"] + cfg.location_walk_speed_m_s * dt_s * loc_dir
+    walk_tilt = motion["walk_tilt_rad"] + cfg.orientation_walk_speed_deg_s * DEG * dt_s * tilt_dir
     omega = 2.0 * math.pi * cfg.circle_frequency_hz
     ramp = jnp.clip(time_s / RAMP_S, 0.0, 1.0)
-    circle = jnp.stack([jnp.cos(omega * time_s) - 1.0, jnp.sin(omega * time_s)])
+    # "through_start": centre one radius away, so the start pose is on the circle; "centred":
+    # centre at the start pose, so the offset is the radius itself (ramped in from zero).
+    through = 1.0 if cfg.circle_convention == "through_start" else 0.0   # static
+    circle = jnp.stack([jnp.cos(omega * time_s) - through, jnp.sin(omega * time_s)])
     loc = walk_loc + jnp.concatenate([cfg.location_circle_amplitude_m * ramp * circle, jnp.zeros(1)])
     tilt = walk_tilt + cfg.orientation_circle_amplitude_deg * DEG * ramp * jnp.stack(
-        [jnp.sin(omega * time_s), 1.0 - jnp.cos(omega * time_s)])
-    return {"walk_location_m": walk_loc, "walk_tilt_rad": walk_tilt}, loc, tilt
+        [jnp.sin(omega * time_s), through - jnp.cos(omega * time_s)])
+    return {"walk_location_m": walk_loc, "walk_tilt_rad": walk_tilt, **new}, loc, tilt
 
 
 def tilt_quat(tilt_rad: jax.Array) -> jax.Array:

@@ -1,0 +1,77 @@
+"""The valve-motion readings the paper's words allow (envs/valve/perturbation.py, issue 47):
+circles through or about the start pose, and a walk whose direction is fresh each step or
+persists. Pure functions of the disturbance state; the NumPy twin (envs/valve/native.py)
+follows the JAX formulas."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs.config_util import ConfigError
+from envs.valve import native, perturbation
+from envs.valve.config import DisturbanceConfig, ValveConfig
+
+DT_S = 0.01
+
+
+def _path(cfg: DisturbanceConfig, seconds: float, key: int = 0):
+    """Offsets [T, 3] and tilts [T, 2] of one env's valve over `seconds` of control steps."""
+    steps = int(round(seconds / DT_S))
+
+    def body(motion, inputs):
+        k, t = inputs
+        motion, offset, tilt = perturbation.step_motion(motion, k, t, DT_S, cfg)
+        return motion, (offset, tilt)
+    keys = jax.random.split(jax.random.PRNGKey(key), steps)
+    times = DT_S * jnp.arange(1, steps + 1, dtype=jnp.float32)
+    _, (offsets, tilts) = jax.lax.scan(body, perturbation.init_motion(cfg), (keys, times))
+    return np.asarray(offsets), np.asarray(tilts)
+
+
+@pytest.mark.parametrize("convention, widest", [("through_start", 2.0), ("centred", 1.0)])
+def test_a_circle_s_largest_deviation_is_twice_or_once_its_amplitude(convention, widest):
+    cfg = DisturbanceConfig(location_circle_amplitude_m=0.05, orientation_circle_amplitude_deg=20.0,
+                            circle_convention=convention)
+    offsets, tilts = _path(cfg, 10.0)     # one period at 0.1 Hz
+    np.testing.assert_allclose(np.linalg.norm(offsets, axis=1).max(), widest * 0.05, rtol=0.01)
+    np.testing.assert_allclose(np.degrees(np.linalg.norm(tilts, axis=1)).max(), widest * 20.0, rtol=0.01)
+    assert np.linalg.norm(offsets[0]) < 1e-3 and np.degrees(np.linalg.norm(tilts[0])) < 0.5   # ramps in from the start
+
+
+def test_a_persistent_walk_drifts_at_its_speed_where_a_fresh_one_jitters():
+    fresh = DisturbanceConfig(location_walk_speed_m_s=0.2, orientation_walk_speed_deg_s=20.0)
+    lasting = DisturbanceConfig(location_walk_speed_m_s=0.2, orientation_walk_speed_deg_s=20.0, walk_persistence_s=1.0)
+    drift = {}
+    for name, cfg in (("fresh", fresh), ("lasting", lasting)):
+        offsets, tilts = _path(cfg, 5.0)
+        steps = np.linalg.norm(np.diff(offsets, axis=0), axis=1)
+        np.testing.assert_allclose(steps, 0.2 * DT_S, rtol=1e-3)      # the same speed either way
+        drift[name] = np.linalg.norm(offsets[-1])
+    # 500 steps of 2 mm: a fresh direction each step nets ~sqrt(500) x 2 mm = 4.5 cm; a
+    # direction held for ~1 s nets metres' worth of its 1 m path.
+    assert drift["fresh"] < 0.15 and drift["lasting"] > 0.3, drift
+
+
+def test_the_numpy_twin_follows_the_centred_circle():
+    cfg = ValveConfig(disturbance=DisturbanceConfig(location_circle_amplitude_m=0.05,
+                                                     orientation_circle_amplitude_deg=20.0, circle_convention="centred"))
+    twin = native.Disturbance(cfg)
+    for k in range(1, 400, 37):
+        time_s = k * DT_S
+        _, offset, tilt = perturbation.step_motion(perturbation.init_motion(cfg.disturbance), jax.random.PRNGKey(k),
+                                                   jnp.float32(time_s), DT_S, cfg.disturbance)
+        twin_offset, twin_tilt = twin.motion(time_s)
+        np.testing.assert_allclose(twin_offset, np.asarray(offset), atol=1e-6)
+        np.testing.assert_allclose(twin_tilt, np.asarray(tilt), atol=1e-6)
+
+
+def test_a_wrong_convention_is_named_before_anything_runs():
+    with pytest.raises(ConfigError, match="disturbance.circle_convention"):
+        DisturbanceConfig(circle_convention="spiral")
+    with pytest.raises(ConfigError, match="disturbance.walk_persistence_s"):
+        DisturbanceConfig(walk_persistence_s=-1.0)
+    # The default state carries nothing for the persistent walk: today's program is unchanged.
+    assert set(perturbation.init_motion(DisturbanceConfig())) == {"walk_location_m", "walk_tilt_rad"}
