@@ -75,3 +75,30 @@ def test_a_wrong_convention_is_named_before_anything_runs():
         DisturbanceConfig(walk_persistence_s=-1.0)
     # The default state carries nothing for the persistent walk: today's program is unchanged.
     assert set(perturbation.init_motion(DisturbanceConfig())) == {"walk_location_m", "walk_tilt_rad"}
+
+
+def test_the_arm_speed_limit_raises_the_cap_without_changing_the_gain():
+    """env.arm_speed_limit_rad_s: a command below 1 moves the joint target exactly as by default
+    (the loop gain); a larger one moves it faster, up to the limit (NumPy runtime and JAX env)."""
+    from envs.valve.native import NativeValve
+    moved = {}
+    for limit in (0.0, 3.1):
+        config = ValveConfig(shape="square", arm_speed_limit_rad_s=limit)
+        for command in (0.5, 3.0, 10.0):
+            valve = NativeValve(config)
+            valve.reset(0)
+            before = valve.data.ctrl.copy()
+            valve.step(np.asarray([command, 0, 0, 0, 0, 0, 0.0]))
+            moved[limit, command] = float(valve.data.ctrl[valve.index["arm_actuators"][0]] - before[valve.index["arm_actuators"][0]])
+    scale = ValveConfig().action_scale_rad
+    assert moved[0.0, 0.5] == pytest.approx(0.5 * scale) == pytest.approx(moved[3.1, 0.5])   # same gain
+    assert moved[0.0, 3.0] == pytest.approx(scale) and moved[0.0, 10.0] == pytest.approx(scale)   # 0.5 rad/s
+    assert moved[3.1, 3.0] == pytest.approx(3.0 * scale)
+    assert moved[3.1, 10.0] == pytest.approx(3.1 * ValveConfig().scene.ctrl_dt_s)   # 3.1 rad/s at 100 Hz
+    # The JAX env clips the same way (it is the one step both backends share).
+    import envs
+    env = envs.make("valve", ValveConfig(shape="square", backend="mujoco", arm_speed_limit_rad_s=3.1))
+    state = env.reset(jax.random.PRNGKey(0))
+    after = env.step(state, jnp.asarray([10.0, 0, 0, 0, 0, 0, 0]))
+    arm0 = env.index["arm_actuators"][0]
+    assert float(after.pipeline_state.ctrl[arm0] - state.pipeline_state.ctrl[arm0]) == pytest.approx(0.031, rel=1e-5)

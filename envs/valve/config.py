@@ -276,6 +276,14 @@ class ValveConfig:
     # well inside the Lite6's 3.1 rad/s. At 2 rad/s a random controller flings the arm off
     # the handle before any test can catch it (measured with NetAIF).
     action_scale_rad: float = 0.005
+    # The arm's joint-speed limit, apart from the action scale (rad/s). 0: the action scale's own
+    # cap, action_scale_rad / ctrl_dt_s (0.5 rad/s), actions clipped to [-1, 1] (the online
+    # learner's: a random redraw cannot fling the arm). > 0: arm actions are clipped to
+    # +-(limit x ctrl_dt_s / action_scale_rad) instead, so a command below 1 moves the target
+    # exactly as before (the loop gain is unchanged) and a larger one moves it faster, up to
+    # this speed: what a trained controller may deploy under (the Lite6 moves 3.1 rad/s).
+    # A policy whose actions are bounded to [-1, 1] (brax's tanh) is unchanged by it.
+    arm_speed_limit_rad_s: float = 0.0
     reward: str = "dense"
     success_tolerance_deg: float = 0.5
     max_joint_speed_rad_s: float = 50.0    # a state faster than this is a physics blow-up, marked failed
@@ -298,6 +306,7 @@ class ValveConfig:
         check_range("deviation", self.deviation, 0.0, 1.0)
         check_positive_int("episode_length", self.episode_length)
         check_range("action_scale_rad", self.action_scale_rad, 0.0, 0.5, low_inclusive=False)
+        check_range("arm_speed_limit_rad_s", self.arm_speed_limit_rad_s, 0.0, 50.0)
         check_choice("reward", self.reward, REWARDS)
         check_range("success_tolerance_deg", self.success_tolerance_deg, 0.0, 45.0, low_inclusive=False)
         check_range("max_joint_speed_rad_s", self.max_joint_speed_rad_s, 0.0, low_inclusive=False)
@@ -308,6 +317,13 @@ class ValveConfig:
         nyquist_hz = 0.5 / self.scene.ctrl_dt_s  # the filter runs once per control step
         check_range("filter.cutoff_hz", self.filter.cutoff_hz, 0.0, nyquist_hz, low_inclusive=False,
                     high_inclusive=False)
+
+    @property
+    def arm_action_limit(self) -> float:
+        """The largest |arm action| the env applies (1 unless arm_speed_limit_rad_s is set)."""
+        if self.arm_speed_limit_rad_s <= 0:
+            return 1.0
+        return self.arm_speed_limit_rad_s * self.scene.ctrl_dt_s / self.action_scale_rad
 
     @property
     def target_angle_rad(self) -> float:

@@ -194,7 +194,10 @@ class ValveEnv(Env):
         info = dict(state.info)
         previous_action = info["previous_action"]
         action_finite = jnp.all(jnp.isfinite(action))
-        action = jnp.where(jnp.isfinite(action), jnp.clip(action, -1.0, 1.0), 0.0)
+        # Arm channels up to the speed limit's command, the gripper to 1 (static: the default,
+        # 1 everywhere, keeps its program).
+        limit = 1.0 if cfg.arm_action_limit == 1.0 else jnp.asarray([cfg.arm_action_limit] * 6 + [1.0], jnp.float32)
+        action = jnp.where(jnp.isfinite(action), jnp.clip(action, -limit, limit), 0.0)
 
         ctrl = data_before.ctrl
         ctrl = ctrl.at[ix["arm_actuators"]].add(cfg.action_scale_rad * action[:6])

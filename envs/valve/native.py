@@ -214,11 +214,13 @@ class NativeValve:
         return self.observation()
 
     def step(self, action: np.ndarray) -> np.ndarray:
-        """One control step: action [7] in [-1, 1] -> ctrl deltas, n_substeps mj_step calls."""
+        """One control step: action [7] (arm channels up to config.arm_action_limit, the gripper's
+        to 1) -> ctrl deltas, n_substeps mj_step calls."""
         mj, cfg, ix, d = self._mujoco, self.config, self.index, self.data
         action = np.asarray(action, float)
         finite = np.isfinite(action)
-        action = np.where(finite, np.clip(action, -1.0, 1.0), 0.0)
+        limit = np.asarray([cfg.arm_action_limit] * 6 + [1.0])   # env.step_with's clip
+        action = np.where(finite, np.clip(action, -limit, limit), 0.0)
         if self.failed:
             self.previous_action = action
             return self.observation()
