@@ -60,7 +60,7 @@ class ReproduceConfig:
     bisection_block: int = 32
     bisection_cap: int = 256
     bisection_alpha: float = 0.05
-    batch_envs: int = 3072               # every batch of every method runs at this one compiled size
+    batch_envs: int = 960                # every batch of every method runs at this one compiled size (10 blocks of 32 x 3)
     location_circle_m: Tuple[float, ...] = _grid(0.005, 0.2, 15)
     orientation_circle_deg: Tuple[float, ...] = _grid(1.0, 60.0, 15)
     location_walk_m_s: Tuple[float, ...] = _grid(0.005, 0.8, 15)
@@ -128,9 +128,10 @@ def sequential_rule(cfg: ReproduceConfig, target_deg: float) -> bisection.Sequen
 
 def preset(size: str, **overrides) -> ReproduceConfig:
     """full: Fig. 6 / Tables 1-4 at 1,024 envs per shape and cell, Tables 5-6 sequential from 32
-    to 256 per shape and point, in 3,072-env batches (native MuJoCo on this 2-core VM: ~300 CPU
-    s a NetAIF batch, ~230 a PD or PPO one; ~18 batches a method, ~5.5 CPU-hours for NetAIF,
-    one trained mode, PD and PPO); quick: 2 CPU cores in a few minutes; tiny: the test's size
+    to 256 per shape and point, in 960-env batches (native MuJoCo on this 2-core VM: ~100 CPU s
+    a NetAIF batch, ~75 a PD or PPO one, so a batch finishes inside a 14-minute process even on
+    a third of a core; ~57 batches a method, ~5.5 CPU-hours for NetAIF, one trained mode, PD and
+    PPO); quick: 2 CPU cores in a few minutes; tiny: the test's size
     (a few CPU minutes, numbers meaningless)."""
     check_choice("size", size, SIZES)
     if size == "quick":
