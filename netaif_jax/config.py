@@ -288,9 +288,17 @@ class InitConfig(_Config):
     # empty: all of them). A validation step that picked networks names them here
     # (scripts/experiment3_select.py), so the run's config says which networks it deployed.
     networks: Tuple[int, ...] = ()
+    # A trained start takes the control law chosen for the filter it runs with, so a user who
+    # sets a Table 6 row's filter gets that row's law without knowing the option: under
+    # Kalman + low-pass (filter case C), grasp trust (1, 1), chosen on tuning seeds by a rule
+    # written before its runs (docs/robustness/README.md, "The case-C law's outcome"); cases A
+    # and B keep the default law. A trust set by hand (non-zero) is kept; False: the law as set.
+    law_by_filter: bool = True
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
+        if not isinstance(self.law_by_filter, bool):
+            fail("init.law_by_filter", self.law_by_filter, "must be true or false")
         if not isinstance(self.path, str):
             fail("init.path", self.path, "must be a path (a run folder or a controller file) or empty")
         check_choice("init.assignment", self.assignment, INIT_ASSIGNMENTS)
@@ -317,9 +325,16 @@ def resolve_init(run: "RunConfig") -> "RunConfig":
     """`run` with the network fields its trained start's mode decides (no-op from random weights):
     frozen -> network.redraws "off"; adaptive -> "essential" with the init.adaptive_* test (and the
     growth bound off: one noisy iteration must never redraw a trained network); online -> as
-    configured. Idempotent, so a config.json it wrote resolves to itself."""
+    configured; and, with init.law_by_filter, the law its filter's case takes (grasp trust 1, 1
+    under Kalman + low-pass). Idempotent, so a config.json it wrote resolves to itself."""
     init = run.init
-    if not init.path or init.mode == "online":
+    if not init.path:
+        return run
+    law = run.control_law
+    if (init.law_by_filter and run.env.filter.kind == "kalman+lowpass"
+            and law.grasp_position_trust == 0.0 and law.grasp_axis_trust == 0.0):
+        run = run.replace(**{"control_law.grasp_position_trust": 1.0, "control_law.grasp_axis_trust": 1.0})
+    if init.mode == "online":
         return run
     if init.mode == "frozen":
         return run if run.network.redraws == "off" else run.replace(**{"network.redraws": "off"})

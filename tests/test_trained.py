@@ -96,6 +96,23 @@ def test_online_mode_redraws_as_the_rule_says_and_adaptive_sets_its_test(source)
         init.adaptive_interval, init.adaptive_patience, init.adaptive_smoothing)
 
 
+def test_a_trained_start_takes_its_filter_s_law_unless_told_otherwise():
+    """Under Kalman + low-pass (filter case C) a trained start gets case C's law, grasp trust
+    (1, 1); cases A and B, the online learner, a hand-set trust and law_by_filter=false keep theirs."""
+    def law(**fields):
+        run = resolve_init(RunConfig().replace(**fields))
+        return run.control_law.grasp_position_trust, run.control_law.grasp_axis_trust
+    trained_c = {"init.path": "x", "env.filter.kind": "kalman+lowpass"}
+    assert law(**trained_c) == (1.0, 1.0)
+    assert law(**{**trained_c, "init.mode": "adaptive"}) == (1.0, 1.0)
+    assert law(**{"init.path": "x", "env.filter.kind": "kalman"}) == (0.0, 0.0)
+    assert law(**{"env.filter.kind": "kalman+lowpass"}) == (0.0, 0.0)          # online learner: unchanged
+    assert law(**{**trained_c, "control_law.grasp_axis_trust": 0.5}) == (0.0, 0.5)
+    assert law(**{**trained_c, "init.law_by_filter": False}) == (0.0, 0.0)
+    once = resolve_init(RunConfig().replace(**trained_c))
+    assert resolve_init(once) == once
+
+
 def test_assignments_pick_by_index_shape_and_error():
     networks = trained.TrainedNetworks(*(np.zeros((4, 1)) for _ in range(7)),
                                        final_error_deg=np.asarray([0.3, 0.1, 0.2, 0.05]),
