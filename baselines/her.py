@@ -4,13 +4,15 @@ The goal (target angle) and the error to it are part of the flat observation
 (envs/valve/env.py OBSERVATION_FIELDS), and the goal reward is a function of (achieved,
 desired) only (`angle_reward`), so a stored transition can be given a new goal without
 touching the physics. This module holds just that relabelling, as a pure function over a
-batch of brax `Transition`s; it composes with brax's replay buffer at sampling time.
+batch of brax `Transition`s, and brax's replay buffer that applies it at sampling time
+(`HindsightQueue`).
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+from brax.training import replay_buffers
 
 from envs.valve.config import ValveConfig
 from envs.valve.env import angle_reward, observation_slice
@@ -18,6 +20,7 @@ from envs.valve.env import angle_reward, observation_slice
 GOAL = observation_slice("target_angle_rad")
 ACHIEVED = observation_slice("observed_valve_angle_rad")
 ERROR = observation_slice("observed_angle_error_rad")
+DEFAULT_PROBABILITY = 0.8   # the fraction of a sampled batch given hindsight goals
 
 
 def with_goal(observation: jax.Array, goal_rad: jax.Array) -> jax.Array:
@@ -27,7 +30,7 @@ def with_goal(observation: jax.Array, goal_rad: jax.Array) -> jax.Array:
     return observation.at[..., ERROR].set((goal_rad - achieved)[..., None])
 
 
-def relabel(transitions, key: jax.Array, config: ValveConfig, probability: float = 0.8):
+def relabel(transitions, key: jax.Array, config: ValveConfig, probability: float = DEFAULT_PROBABILITY):
     """Gives a fraction `probability` of a transition batch [B] a hindsight goal.
 
     The new goal is the angle the valve reached at the end of the transition (the 'final
@@ -44,3 +47,22 @@ def relabel(transitions, key: jax.Array, config: ValveConfig, probability: float
     return transitions._replace(observation=with_goal(transitions.observation, goal),
                                 next_observation=with_goal(transitions.next_observation, goal),
                                 reward=reward)
+
+
+class HindsightQueue(replay_buffers.UniformSamplingQueue):
+    """brax's UniformSamplingQueue whose every sampled batch [sample_batch_size] is relabelled.
+
+    The stored transitions stay as the env gave them (their own goals); each sample draws
+    its hindsight goals afresh, from a key folded off the buffer's own key chain (which
+    `sample` has already advanced), so the buffer state alone decides the batch.
+    """
+
+    def __init__(self, max_replay_size: int, dummy_data_sample, sample_batch_size: int, *,
+                 config: ValveConfig, probability: float = DEFAULT_PROBABILITY):
+        super().__init__(max_replay_size, dummy_data_sample, sample_batch_size)
+        self.config, self.probability = config, float(probability)
+
+    def sample_internal(self, buffer_state):
+        buffer_state, batch = super().sample_internal(buffer_state)
+        key = jax.random.fold_in(buffer_state.key, 1)
+        return buffer_state, relabel(batch, key, self.config, self.probability)

@@ -32,8 +32,18 @@ class Method:
 
     @property
     def defaults(self) -> Dict:
-        """The brax trainer arguments this method starts from (a copy)."""
-        return dict(self.agent.DEFAULTS) if self.trains else {}
+        """The trainer arguments this method starts from (a copy): brax's, and the options'
+        own settings (her_probability; ou_noise, the OUConfig fields), so a run records them."""
+        if not self.trains:
+            return {}
+        out = dict(self.agent.DEFAULTS)
+        if self.hindsight_relabelling:
+            from baselines import her
+            out["her_probability"] = her.DEFAULT_PROBABILITY
+        if self.ou_noise:
+            from baselines import noise
+            out["ou_noise"] = dataclasses.asdict(noise.OUConfig())
+        return out
 
 
 REGISTRY: Dict[str, Method] = {m.name: m for m in (

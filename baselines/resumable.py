@@ -8,7 +8,7 @@ one state pytree) driven epoch by epoch. After each epoch this module writes:
 
 A process that finds OUT/run_state restores it and runs the next epoch, so a run trained in
 several processes equals the same run trained in one, bit for bit on the CPU
-(tests/test_rl_loops.py). A killed process loses at most the epoch it was in.
+(tests/test_baselines.py, tests/test_baselines_sac.py). A killed process loses at most the epoch it was in.
 
 `stop_after_s`: after an epoch, a process that would pass this many seconds with one more
 epoch stops by raising `Stopped` (the CLI exits with status 75); the same command continues.
@@ -26,6 +26,8 @@ import json
 import os
 import time
 from typing import Callable, Dict, List, Optional, Tuple
+
+import jax
 
 from envs.config_util import ConfigError, fail
 from baselines.methods import Method
@@ -104,7 +106,8 @@ def train(method: Method, env, seed: int, overrides: Dict, directory: str, segme
     processes: List[Dict] = []
     wall_s = 0.0
     saved = checkpoint.read_run_state_record(state_dir)
-    state = loop.init()
+    # A resumed run needs only the state's shapes (SAC's init runs its whole replay prefill).
+    state = loop.init() if saved is None else jax.eval_shape(loop.init)
     if saved is not None:
         if saved.get("run", {}).get("format") != FORMAT:
             raise ConfigError(f"{state_dir!r} holds another run-state format; use another --out")

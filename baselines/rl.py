@@ -9,12 +9,10 @@ options (HER, OU noise); the values used are returned so the summary records the
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 import types
-from typing import Callable, Dict, Optional, Tuple
-
-import jax
-import jax.numpy as jnp
+from typing import Callable, Dict, Tuple
 
 from baselines import compat, her, noise
 from baselines.methods import Method
@@ -44,35 +42,31 @@ def training_plan(method: Method, hyper: Dict) -> Dict:
     return method.agent.training_plan(hyper)
 
 
-def train(method: Method, env, seed: int, overrides: Dict, progress: Callable | None = None,
-          ou: Optional[noise.OUConfig] = None, her_probability: float = 0.8, extra: Optional[Dict] = None,
-          env_steps_before: int = 0) -> Tuple[Callable, object, Dict, float]:
-    """Trains `method` (a baselines.methods.Method) on `env`. Returns (make_policy, params,
-    hyperparameters, wall_s).
+def train(method: Method, env, seed: int, overrides: Dict, progress: Callable | None = None
+          ) -> Tuple[Callable, object, Dict, float]:
+    """Trains `method` (a baselines.methods.Method) on `env` with brax's own trainer, in one
+    call that keeps nothing (scripts/bench.py and scripts/train_baselines.py time it; runs
+    that must outlive a process train through baselines/resumable.py). Returns (make_policy,
+    params, hyperparameters, wall_s).
 
-    extra: further brax trainer arguments that are not hyperparameters (not recorded), such
-    as restore_params (baselines/resumable.py continues a run through them).
-    env_steps_before: env steps trained before this call (a continued run), where the OU
-    noise's annealing picks up.
-
-    sac-noise adds annealed OU noise to SAC's own exploration (a wrapper between brax's
-    domain-randomization and episode wrappers); sac-her relabels sampled replay batches with
-    achieved goals (a replay-buffer subclass); sac-her-noise does both.
+    sac-noise adds annealed OU noise to SAC's own exploration (noise.training_wrap: a wrapper
+    between brax's domain-randomization and episode wrappers); sac-her relabels sampled
+    replay batches with achieved goals (her.HindsightQueue); sac-her-noise does both. Their
+    settings (her_probability, ou_noise) come with the method's defaults and `overrides`.
     """
     hyper = hyperparameters(method, overrides)
     training_plan(method, hyper)   # a request brax would round far up fails here, before compiling
     from baselines import models
     network = hyper.pop("network", {}) or {}
-    extra = {**(extra or {}), "network_factory": models.network_factory(method, network)}  # a bad network fails here
-    trainer = method.agent.trainer()
     recorded = dict(hyper, network=dict(network))
+    # The options' own settings are ours, not brax trainer arguments.
+    her_probability = float(hyper.pop("her_probability", her.DEFAULT_PROBABILITY))
+    ou = noise.OUConfig(**(hyper.pop("ou_noise", None) or {}))
+    extra = {"network_factory": models.network_factory(method, network)}  # a bad network fails here
+    trainer = method.agent.trainer()
     if method.ou_noise:
-        ou = ou or noise.OUConfig()
-        extra["wrap_env_fn"] = _wrap_with_ou_noise(ou, env_steps_before)
-        recorded["ou_noise"] = ou.__dict__
+        extra["wrap_env_fn"] = noise.training_wrap(ou)
     use_her = method.hindsight_relabelling
-    if use_her:
-        recorded["her_probability"] = her_probability
     start = time.perf_counter()
     with (_her_replay(env.config, her_probability) if use_her else contextlib.nullcontext()):
         make_policy, params, _ = trainer.train(
@@ -83,57 +77,18 @@ def train(method: Method, env, seed: int, overrides: Dict, progress: Callable | 
 
 @contextlib.contextmanager
 def _her_replay(config, probability: float):
-    """Within the block, brax SAC's replay buffer relabels every sampled batch (baselines/her.py).
+    """Within the block, brax SAC's replay buffer relabels every sampled batch (her.HindsightQueue).
 
     brax builds its UniformSamplingQueue inside sac.train, so the only seam is the module it
     looks the class up in; the original is restored on exit.
     """
     from brax.training import replay_buffers
     from brax.training.agents.sac import train as sac_train
-
-    class HindsightQueue(replay_buffers.UniformSamplingQueue):
-        def sample_internal(self, buffer_state):
-            buffer_state, batch = super().sample_internal(buffer_state)
-            key = jax.random.fold_in(buffer_state.key, 1)
-            return buffer_state, her.relabel(batch, key, config, probability)
-
     patched = types.SimpleNamespace(**vars(replay_buffers))
-    patched.UniformSamplingQueue = HindsightQueue
+    patched.UniformSamplingQueue = functools.partial(her.HindsightQueue, config=config, probability=probability)
     original = sac_train.replay_buffers
     sac_train.replay_buffers = patched
     try:
         yield
     finally:
         sac_train.replay_buffers = original
-
-
-def _wrap_with_ou_noise(ou: noise.OUConfig, env_steps_before: int = 0):
-    """brax's training wrap with an OU-noise layer right after the (randomized) vmap."""
-    from brax.envs.base import Wrapper
-    from brax.envs.wrappers import training as wrappers
-
-    class OUNoise(Wrapper):
-        def reset(self, rng):
-            state = self.env.reset(rng)
-            batch = rng.shape[0]
-            state.info["ou_noise"] = jnp.zeros((batch, self.env.action_size))
-            state.info["ou_key"] = jax.random.split(rng[0], batch)
-            # Per env (brax vmaps every info leaf); each holds the global env-step count.
-            state.info["ou_env_steps"] = jnp.full(batch, float(env_steps_before))
-            return state
-
-        def step(self, state, action):
-            keys = jax.vmap(jax.random.split)(state.info["ou_key"])
-            steps = state.info["ou_env_steps"]
-            sample = jax.vmap(lambda n, k, t: noise.step(ou, n, k, t))(state.info["ou_noise"], keys[:, 1], steps)
-            state = self.env.step(state, noise.perturb(action, sample))
-            state.info.update(ou_noise=sample, ou_key=keys[:, 0], ou_env_steps=steps + sample.shape[0])
-            return state
-
-    def wrap(env, episode_length, action_repeat, randomization_fn=None):
-        env = (wrappers.DomainRandomizationVmapWrapper(env, randomization_fn) if randomization_fn
-               else wrappers.VmapWrapper(env))
-        env = OUNoise(env)
-        env = wrappers.EpisodeWrapper(env, episode_length, action_repeat)
-        return wrappers.AutoResetWrapper(env)
-    return wrap

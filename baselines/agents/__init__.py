@@ -7,8 +7,8 @@ Each module gives the same names, which is all the rest of baselines/ knows of a
 - inference_fn(nets): brax's make_policy(params, deterministic);
 - init_params(nets, key), trained_params(init): every parameter set, and the tuple `train` returns;
 - training_plan(hyper): how many env steps brax trains for these arguments;
-- restore_arguments(params, directory, env, hyper, segment): the trainer arguments that continue a run;
-- finish(directory): cleans up after the last segment (SAC: the brax-format copy it restored from);
+- make_loop(method, env, hyper, seed): the run's training loop over one state pytree (ppo_loop.py,
+  sac_loop.py), with the method's options; baselines/resumable.py drives it epoch by epoch;
 - learner_update_flops(nets, params, hyper, observation_size, action_size): FLOPs per update, updates.
 
 baselines/methods.py pairs them with the method options (HER, OU noise) in the registry.

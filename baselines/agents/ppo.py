@@ -79,7 +79,9 @@ def training_plan(hyper: Dict) -> Dict:
 def make_loop(method, env, hyper: Dict, seed: int):
     """The run's loop (baselines/agents/ppo_loop.py) with the env's own domain randomization."""
     from baselines.agents import ppo_loop
-    return ppo_loop.Loop(env, hyper, seed, randomization_fn=env.brax_randomization_fn())
+    return ppo_loop.Loop(env, hyper, seed, plan=training_plan(hyper),
+                         network_factory=network_factory(hyper.get("network") or {}),
+                         randomization_fn=env.brax_randomization_fn())
 
 
 def learner_update_flops(nets, params: Dict, hyper: Dict, observation_size: int, action_size: int

@@ -19,7 +19,7 @@ the shuffled data: brax's arithmetic (baselines/agents/ppo.py `training_plan`). 
 ceil(num_timesteps / ((num_evals - 1) x iteration)) training steps, so a run has
 num_evals - 1 epochs, as brax's. The whole state after an epoch, `RunState`, is what
 baselines/resumable.py writes to orbax; restoring it and running the next epoch in a new
-process gives the same arrays, bit for bit on the CPU, as running on (tests/test_rl_loops.py).
+process gives the same arrays, bit for bit on the CPU, as running on (tests/test_baselines.py).
 
 Single device: the loop is jitted, not pmapped (this project's CPU and its one-GPU machines).
 """
@@ -36,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from baselines.agents import ppo
+from baselines.agents.loop_state import as_restored
 
 
 @flax.struct.dataclass
@@ -59,9 +59,12 @@ class Loop:
 
     init() -> RunState; epoch(state) -> (state, metrics); evaluate(state) -> (state, metrics);
     params(state) -> the (normalizer, policy, value) tuple brax's make_inference_fn takes.
+    plan: ppo.training_plan(hyper) (brax's rounding of the budget); network_factory: brax's
+    make_ppo_networks with the run's arguments bound (baselines/agents/ppo.py make_loop).
     """
 
-    def __init__(self, env, hyper: Dict, seed: int, randomization_fn=None, wrap_env_fn=None):
+    def __init__(self, env, hyper: Dict, seed: int, plan: Dict, network_factory, randomization_fn=None,
+                 wrap_env_fn=None):
         from brax import envs as brax_envs
         from brax.training import acting, gradients
         from brax.training.acme import running_statistics
@@ -71,7 +74,7 @@ class Loop:
         network = h.pop("network", {}) or {}
         self.hyper, self.seed = h, int(seed)
         self.num_envs = int(h["num_envs"])
-        self.plan = ppo.training_plan(h)
+        self.plan = plan
         unroll, batch, minibatches = int(h["unroll_length"]), int(h["batch_size"]), int(h["num_minibatches"])
         self.epochs = max(int(h.get("num_evals", 1)) - 1, 1)
         self.steps_per_epoch = self.plan["iterations"] // self.epochs
@@ -98,8 +101,8 @@ class Loop:
         self.action_size = env.action_size
 
         normalize = running_statistics.normalize if h.get("normalize_observations", True) else (lambda x, y: x)
-        self.networks = ppo.network_factory(network)(env.observation_size, env.action_size,
-                                                     preprocess_observations_fn=normalize)
+        self.networks = network_factory(env.observation_size, env.action_size,
+                                        preprocess_observations_fn=normalize)
         self.make_policy = ppo_networks.make_inference_fn(self.networks)
         learning_rate = float(h.get("learning_rate", 1e-4))
         optimizer = optax.adam(learning_rate=learning_rate)
@@ -171,6 +174,8 @@ class Loop:
         self.evaluator = acting.Evaluator(
             wrapped(eval_envs, eval_key), functools.partial(self.make_policy, deterministic=False),
             num_eval_envs=eval_envs, episode_length=episode_length, action_repeat=repeat, key=eval_key)
+        # Committed like a restored state, so its first evaluation compiles what all later ones run.
+        self.evaluator._eval_state_to_donate = as_restored(self.evaluator._eval_state_to_donate)
 
     def init(self) -> RunState:
         """The run before its first epoch: brax's initial parameters, Adam state and envs."""
@@ -184,8 +189,8 @@ class Loop:
         training = TrainingState(optimizer_state=self.optimizer.init(params), params=params,
                                  normalizer_params=self._running_statistics.init_state(obs_spec),
                                  env_steps=types.UInt64(hi=0, lo=0))
-        return _strip_weak_type(RunState(training=training, env_state=env_state, key=self._local_key,
-                                         eval_key=self._eval_key, epoch=jnp.zeros((), jnp.int32)))
+        return as_restored(RunState(training=training, env_state=env_state, key=self._local_key,
+                                    eval_key=self._eval_key, epoch=jnp.zeros((), jnp.int32)))
 
     def epoch(self, state: RunState) -> Tuple[RunState, Dict]:
         """One epoch of training steps. The input state is donated (do not reuse it)."""
@@ -216,8 +221,3 @@ class Loop:
         return int(state.epoch) * self.steps_per_epoch * int(self.hyper["num_updates_per_batch"]) * \
             int(self.hyper["num_minibatches"])
 
-
-def _strip_weak_type(tree):
-    """Fixes every leaf's dtype, so the restored state (orbax keeps no weak types) hits the
-    same compiled epoch as the fresh one."""
-    return jax.tree_util.tree_map(lambda x: jnp.astype(jnp.asarray(x), jnp.asarray(x).dtype), tree)

@@ -1,4 +1,4 @@
-"""brax SAC as a baseline agent: its defaults, networks, training arithmetic, resume seam and learner cost.
+"""brax SAC as a baseline agent: its defaults, networks, training arithmetic, training loop and learner cost.
 
 The SAC variants (HER relabelling, OU noise) are options of the method (baselines/methods.py),
 not of the agent: they all train through the functions here.
@@ -7,8 +7,6 @@ not of the agent: they all train through the functions here.
 from __future__ import annotations
 
 import functools
-import os
-import shutil
 from typing import Dict, Tuple
 
 import jax
@@ -72,28 +70,27 @@ def training_plan(hyper: Dict) -> Dict:
             "env_steps": prefill + iterations * per_iteration, "prefill_env_steps": prefill}
 
 
-def restore_arguments(params, directory: str, env, hyper: Dict, segment: int) -> Dict:
-    """SAC continues through brax's `restore_checkpoint_path`, which reads only its own
-    checkpoint format (normalizer and policy): the parameters are written in it first."""
-    from brax.training.agents.sac import checkpoint as sac_checkpoint
-    path = os.path.join(os.path.abspath(directory), "brax_sac_restore")
-    shutil.rmtree(path, ignore_errors=True)
-    config = sac_checkpoint.network_config(env.observation_size, env.action_size,
-                                           bool(hyper.get("normalize_observations", True)),
-                                           network_factory(hyper.get("network") or {}))
-    # brax 0.14.2's SAC puts the restored arrays into its already-replicated training state
-    # unchanged (sac/train.py, restore_checkpoint_path), so they must carry the device axis:
-    # saved as [local devices, ...], one copy per device brax trains on.
-    import numpy as np
-    devices = jax.local_device_count()
-    replicated = jax.tree_util.tree_map(lambda x: np.repeat(np.asarray(x)[None], devices, axis=0), tuple(params))
-    sac_checkpoint.save(path, segment, replicated, config)
-    return {"restore_checkpoint_path": os.path.join(path, f"{segment:012d}")}
-
-
-def finish(directory: str) -> None:
-    """After the last segment: removes the brax-format copy restore_arguments wrote."""
-    shutil.rmtree(os.path.join(os.path.abspath(directory), "brax_sac_restore"), ignore_errors=True)
+def make_loop(method, env, hyper: Dict, seed: int):
+    """The run's loop (baselines/agents/sac_loop.py) with brax's arithmetic and networks for
+    `hyper` (its network already checked: rl.hyperparameters), the env's own domain
+    randomization, and the method's options: HER (method.hindsight_relabelling: the replay
+    buffer relabels every sampled batch, hyper["her_probability"] of it) and OU
+    noise (method.ou_noise: the training envs' wrap adds annealed OU noise, hyper["ou_noise"]
+    the OUConfig fields, and the buffer stores the executed, noisy action)."""
+    from baselines import her, noise
+    from baselines.agents import sac_loop
+    # The options' own settings are ours, not brax trainer arguments.
+    hyper = dict(hyper)
+    probability = float(hyper.pop("her_probability", her.DEFAULT_PROBABILITY))
+    ou = noise.OUConfig(**(hyper.pop("ou_noise", None) or {}))
+    queue = (functools.partial(her.HindsightQueue, config=env.config, probability=probability)
+             if method.hindsight_relabelling else None)
+    return sac_loop.Loop(env, hyper, seed, plan=training_plan({**sac_loop.BRAX_DEFAULTS, **hyper}),
+                         network_factory=network_factory(hyper.get("network") or {}),
+                         randomization_fn=env.brax_randomization_fn(),
+                         wrap_env_fn=noise.training_wrap(ou) if method.ou_noise else None,
+                         replay_buffer_class=queue,
+                         executed_action_key=noise.EXECUTED_ACTION if method.ou_noise else None)
 
 
 def learner_update_flops(nets, params: Dict, hyper: Dict, observation_size: int, action_size: int
