@@ -29,9 +29,17 @@ def latency_stats_us(seconds: np.ndarray) -> dict:
 def env_config(manifest: dict, shape: Optional[str] = None, case: Optional[str] = None,
                deviation: Optional[float] = None, env_overrides: Optional[dict] = None):
     """The artifact's own env config (from its source RunConfig), with shape/case overrides and
-    any dotted ValveConfig fields (disturbance.*, filter.*)."""
-    from envs.valve.config import ValveConfig
+    any dotted ValveConfig fields (disturbance.*, filter.*). shape None: the exported network's
+    own handle (the file's source.shape), so a network exported from a mixed-shape run runs on
+    its shape; a file written before source.shape existed falls back to the run's shape."""
+    from envs.config_util import ConfigError
+    from envs.valve.config import SHAPES, ValveConfig
     config = ValveConfig.from_dict(manifest["source"]["config"]["env"])
+    if shape is None:
+        shape = manifest["source"].get("shape")
+        if shape is None and config.shape not in SHAPES:
+            raise ConfigError(f"shape: the file records no source.shape (it was exported before files did) and "
+                              f"its run's shape is {config.shape!r}; pass --shape, one of {', '.join(SHAPES)}")
     changes = {k: v for k, v in (("shape", shape), ("case", case), ("deviation", deviation)) if v is not None}
     changes.update(env_overrides or {})
     return config.replace(**changes) if changes else config
@@ -59,7 +67,7 @@ def run_episode(controller: deploy.Controller, env, iterations: int, seed: int, 
 
 
 def deploy_check(path: str, shape: Optional[str] = None, case: Optional[str] = None,
-                 deviation: Optional[float] = None, episodes: int = 1, iterations: int = 2000,
+                 deviation: Optional[float] = None, episodes: int = 3, iterations: int = 2000,
                  seed: int = 0, tolerance_deg: Optional[float] = None, env_overrides: Optional[dict] = None) -> dict:
     """Runs `episodes` native-MuJoCo episodes of the controller file at `path`; returns a summary.
     env_overrides: dotted ValveConfig fields (valve motion, sensor noise, filter) of the native env."""
@@ -74,7 +82,7 @@ def deploy_check(path: str, shape: Optional[str] = None, case: Optional[str] = N
     summary = metrics.summarize(final, converged, np.array([r["iterations_to_convergence"] for r in runs]),
                                 config.target_deg, np.array([r["failed"] for r in runs]))
     summary.update({
-        "artifact": path, "shape": env.config.shape if shape is None else shape, "case": config.case,
+        "artifact": path, "shape": config.shape, "case": config.case,
         "deviation": config.deviation, "disturbance": dataclasses.asdict(config.disturbance),
         "filter": dataclasses.asdict(config.filter), "redraws": controller.network.redraws, "episodes": episodes, "iterations": iterations, "seed": seed,
         "tolerance_deg": tolerance, "simulator": "native MuJoCo (mj_step), NumPy controller",

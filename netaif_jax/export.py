@@ -86,6 +86,7 @@ def kinematics(mj_model, index) -> dict:
 def controller_artifact(experiment, params, carry, env_index: int, source: dict) -> Tuple[dict, Dict[str, np.ndarray]]:
     """(manifest, tensors) of network `env_index` of a run: what deploy.write_artifact stores."""
     from envs.valve import scene
+    from envs.valve.config import SHAPES
     from envs.valve.env import FINGER_SPEED_M_PER_STEP, OBSERVATION_FIELDS, ACTION_SIZE
     run = experiment.run
     if run.env.task != "turn":
@@ -152,7 +153,10 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
         "control_dt_s": env_cfg.scene.ctrl_dt_s,
         "units": UNITS,
         "exported_iteration": int(state.iteration),
+        # shape: the exported network's own handle (its env's, also in a mixed-shape run), which
+        # deploy-check runs by default; config.env.shape is the run's ("mixed" for a mixed batch).
         "source": {"config_sha256": config_sha256(run), "config": run.to_dict(), "env_index": int(env_index),
+                   "shape": SHAPES[int(np.asarray(carry.shape_ids)[env_index])],
                    "jax_version": jax.__version__, **source},
     }
     return manifest, tensors

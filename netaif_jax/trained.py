@@ -114,7 +114,9 @@ def _from_controller(path: str) -> TrainedNetworks:
     if not table.size:   # stored empty when the distribution is not the uniselector
         table = np.zeros(config.network.uniselector_positions, np.float32)
     index = int(manifest["source"].get("env_index", 0))
-    shape_id = SHAPES.index(config.env.shape) if config.env.shape in SHAPES else -1
+    # The exported network's own handle (source.shape; files before it: the run's, if one shape).
+    shape = manifest["source"].get("shape", config.env.shape)
+    shape_id = SHAPES.index(shape) if shape in SHAPES else -1
     final = float(manifest["source"].get("final_error_deg", np.inf))
     source = {"kind": "controller", "path": os.path.abspath(path), "env_index": index,
               "iterations_done": int(manifest["source"].get("iterations_done", manifest.get("exported_iteration", 0))),

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from envs.config_util import ConfigError
 from envs.valve import native
 from envs.valve.env import FINGER_SPEED_M_PER_STEP
 from experiments import sim_to_sim
@@ -73,6 +74,35 @@ def test_export_picks_the_best_env_and_writes_a_small_checked_file(pipeline):
     loaded = load_file(pipeline["artifact"])
     np.testing.assert_array_equal(loaded["weights"], tensors["weights"])
     assert os.path.getsize(pipeline["artifact"] + ".stablehlo") > 0
+
+
+def test_an_exported_file_knows_its_shape_and_deploy_check_runs_it(pipeline, tmp_path, capsys):
+    """source.shape is the exported network's own handle, also from a mixed-shape run, and
+    `netaif deploy-check` runs that shape when --shape is not given. No new program: the export
+    of a mixed batch is the pipeline's carry with other shape ids, and the mixed run's file is
+    the pipeline's file with its run's shape rewritten."""
+    manifest, tensors = deploy.read_artifact(pipeline["artifact"])
+    assert manifest["source"]["shape"] == "square"
+    mixed_carry = pipeline["carry"].replace(shape_ids=jnp.asarray([0, 1], jnp.int32))
+    exported, _ = export.controller_artifact(pipeline["experiment"], pipeline["params"], mixed_carry, 1, {})
+    assert exported["source"]["shape"] == "triangle"
+    mixed = json.loads(json.dumps(manifest))
+    mixed["source"]["config"]["env"]["shape"] = "mixed"
+    mixed["source"]["shape"] = "triangle"
+    path = str(tmp_path / "mixed.netaif")
+    deploy.write_artifact(path, mixed, tensors)
+    assert sim_to_sim.env_config(mixed).shape == "triangle"
+    assert sim_to_sim.env_config(mixed, shape="circle").shape == "circle"   # --shape still wins
+    capsys.readouterr()
+    assert cli.main(["deploy-check", path, "--episodes", "1", "--iterations", "2", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["shape"] == "triangle"
+    # A file from before source.shape existed, of a mixed run: refused by name, before any episode.
+    del mixed["source"]["shape"]
+    old = str(tmp_path / "old_mixed.netaif")
+    deploy.write_artifact(old, mixed, tensors)
+    with pytest.raises(ConfigError, match="no source.shape.*pass --shape"):
+        sim_to_sim.deploy_check(old, episodes=1, iterations=1)
+    assert cli.main(["deploy-check", old, "--episodes", "1", "--iterations", "1"]) == 2
 
 
 def test_numpy_network_matches_jax_step_on_a_recorded_sequence(pipeline, native_run):

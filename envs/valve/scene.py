@@ -1,9 +1,11 @@
 """Builds the valve-turning scene as MJCF text from a ValveConfig: no files, no meshes for the arm.
 
-The arm follows the UFactory Lite6's public kinematics, link masses and torque limits
-(see FACTS.md), modelled with primitive geoms. Only the finger pads and the valve handle
-collide (contype 2 -> conaffinity 2), which keeps the contact set at two capsules against
-three handles. MJX cannot collide box-cylinder or mesh-cylinder, hence capsule pads.
+The arm follows the UFactory Lite6's public kinematics, link masses and torque limits, as
+MuJoCo Menagerie's model gives them (`ufactory_lite6/lite6.xml`,
+https://github.com/google-deepmind/mujoco_menagerie/blob/main/ufactory_lite6/lite6.xml),
+modelled with primitive geoms. Only the finger pads and the valve handle collide (contype 2
+-> conaffinity 2), which keeps the contact set at two capsules against three handles. MJX
+cannot collide box-cylinder or mesh-cylinder, hence capsule pads.
 
 All three handle shapes live on the valve body; the environment parks the two inactive
 ones far away per environment (geom_pos), so one compiled model serves a mixed batch.
@@ -29,8 +31,11 @@ HANDLE_SITE = "handle_site"
 STEM_LENGTH_M = 0.10
 PARK_OFFSET_M = 1.0  # how far an inactive handle is moved along the valve axis: out of every finger's reach
 
-# Public Lite6 figures: joint ranges (rad), torque limits (N*m), link masses (kg), and the
-# kinematic chain (body offsets and frame rotations) of the arm.
+# Public Lite6 figures, as in MuJoCo Menagerie's ufactory_lite6/lite6.xml: joint ranges (rad),
+# torque limits (N*m, its actuators' forcerange), link masses (kg), position-servo gains (its
+# kp 2000, kv 200), the home keyframe, and the kinematic chain (body offsets and frame
+# rotations) of the arm. Menagerie's links carry offset, rotated inertias; ours sit at the joint
+# origins, its principal inertias rounded onto the link frame's axes.
 JOINT_RANGES = ((-6.28319, 6.28319), (-2.61799, 2.61799), (-0.061087, 5.23599),
                 (-6.28319, 6.28319), (-2.1642, 2.1642), (-6.28319, 6.28319))
 TORQUE_LIMITS_NM = (50.0, 50.0, 32.0, 32.0, 32.0, 20.0)

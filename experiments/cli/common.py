@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from typing import Dict, Sequence
 
-BACKEND_HELP = ("physics: mujoco (native C engine, the CPU default), mjx (the GPU default) or auto; "
-                "recorded resolved in config.json and summary.json")
+# Says no default: each subcommand states its own after it ("(default auto)").
+BACKEND_HELP = ("physics: auto (MJX on an accelerator, native MuJoCo on a CPU), mujoco (the native C engine) "
+                "or mjx; recorded resolved in config.json and summary.json")
 
 
 def field_overrides(pairs: Sequence[str]) -> Dict:

@@ -54,19 +54,22 @@ def add_commands(sub) -> None:
                              "the run's own redraw rule")
     export.add_argument("--law-set", dest="law_set", action="append", metavar="FIELD=VALUE",
                         help="a control_law field the file's law runs with (e.g. grasp_axis_trust=1)")
-    export.add_argument("--out", default="controller.netaif")
+    export.add_argument("--out", default="controller.netaif", help="the controller file (default controller.netaif)")
     export.add_argument("--json", action="store_true")
     export.set_defaults(func=cmd_export)
 
     check = sub.add_parser("deploy-check", help="run a controller file on native MuJoCo (sim-to-sim)")
     check.add_argument("artifact")
-    check.add_argument("--shape", default=None, help="square, triangle or circle (default: the artifact's)")
+    check.add_argument("--shape", default=None,
+                       help="square, triangle or circle (default: the exported network's, the file's source.shape)")
     check.add_argument("--case", default=None, help="default, A, B or C (default: the artifact's)")
-    check.add_argument("--deviation", type=float, default=None)
-    check.add_argument("--episodes", type=int, default=3)
-    check.add_argument("--iterations", type=int, default=2000)
-    check.add_argument("--seed", type=int, default=0)
-    check.add_argument("--tolerance-deg", dest="tolerance_deg", type=float, default=None)
+    check.add_argument("--deviation", type=float, default=None, help="the case's deviation (default: the artifact's)")
+    check.add_argument("--episodes", type=int, default=3,
+                       help="episodes from reset, seeds SEED, SEED+1, ... (default 3)")
+    check.add_argument("--iterations", type=int, default=2000, help="control steps per episode (default 2000)")
+    check.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    check.add_argument("--tolerance-deg", dest="tolerance_deg", type=float, default=None,
+                       help="converged inside this error (default: the artifact's run's tolerance_deg)")
     check.add_argument("--env-set", dest="env_set", action="append", metavar="FIELD=VALUE",
                        help="a ValveConfig field of the native env, e.g. disturbance.location_noise_m=0.005 "
                             "or filter.kind=kalman (valve motion, sensor noise and filters run natively)")

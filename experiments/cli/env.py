@@ -7,10 +7,14 @@ import json
 import time
 
 
+# Each flag and the ValveConfig field it sets (`env info` has no --case or --deviation: the
+# config's own defaults). tests/test_cli_help.py checks every flag's default against the field's.
+FLAG_FIELDS = {"shape": "shape", "task": "task", "case": "case", "deviation": "deviation"}
+
+
 def _env_config(args):
     from envs.valve.config import ValveConfig
-    return ValveConfig(task=args.task, shape=args.shape, case=getattr(args, "case", "default"),
-                       deviation=getattr(args, "deviation", 0.0))
+    return ValveConfig(**{field: getattr(args, flag) for flag, field in FLAG_FIELDS.items() if hasattr(args, flag)})
 
 
 def _print(result: dict, as_json: bool, title: str) -> None:
@@ -109,8 +113,8 @@ def add_commands(sub) -> None:
     env_sub = env.add_subparsers(dest="env_command", required=True)
 
     def env_common(p):
-        p.add_argument("--shape", default="square", help="square, triangle, circle or mixed")
-        p.add_argument("--task", default="turn", help="turn or full")
+        p.add_argument("--shape", default="square", help="square, triangle, circle or mixed (default square)")
+        p.add_argument("--task", default="turn", help="turn or full (default turn)")
         p.add_argument("--json", action="store_true", help="print JSON")
 
     info = env_sub.add_parser("info", help="sizes, timesteps, actuators and contacts")
@@ -118,9 +122,9 @@ def add_commands(sub) -> None:
     info.set_defaults(func=cmd_env_info)
     check = env_sub.add_parser("check", help="random-action rollout: finiteness, shapes, spreads, speed")
     env_common(check)
-    check.add_argument("--envs", type=int, default=6)
-    check.add_argument("--steps", type=int, default=20)
-    check.add_argument("--case", default="default", help="default, A, B or C")
-    check.add_argument("--deviation", type=float, default=0.0)
-    check.add_argument("--seed", type=int, default=0)
+    check.add_argument("--envs", type=int, default=6, help="envs in the batch (default 6)")
+    check.add_argument("--steps", type=int, default=20, help="control steps of random actions (default 20)")
+    check.add_argument("--case", default="default", help="default, A, B or C (default: default)")
+    check.add_argument("--deviation", type=float, default=0.0, help="the case's deviation (default 0.0)")
+    check.add_argument("--seed", type=int, default=0, help="PRNG seed of the draws and actions (default 0)")
     check.set_defaults(func=cmd_env_check)

@@ -9,7 +9,7 @@ from experiments.cli.common import BACKEND_HELP
 def cmd_reproduce(args) -> int:
     from experiments import reproduce
     from netaif_jax.config import RunConfig, resolve_backend
-    size = "quick" if args.quick else (args.size or "full")
+    size = "quick" if args.quick else args.size
     overrides = {}
     if args.seeds:
         overrides["seeds"] = args.seeds
@@ -37,7 +37,7 @@ def add_commands(sub) -> None:
     p.add_argument("--out", required=True, help="folder for REPORT.md, PNGs, results.parquet, config.json")
     p.add_argument("--backend", default=None, help=BACKEND_HELP + " (default: the --netaif-config's, else auto)")
     p.add_argument("--quick", action="store_true", help="CPU-sized (2 cores, under 30 minutes); the report says so")
-    p.add_argument("--size", choices=SIZES, default=None, help="preset (default full; --quick = quick)")
+    p.add_argument("--size", choices=SIZES, default="full", help="preset (default full; --quick = quick)")
     p.add_argument("--netaif-config", dest="netaif_config", default=None,
                    help="a RunConfig JSON (e.g. a sweep's best_config.json): its network and control law")
     p.add_argument("--baselines", nargs="*", default=[], help="run folders of `netaif baseline ppo|sac... --out DIR`")
@@ -45,10 +45,10 @@ def add_commands(sub) -> None:
                    help="trained networks (a `netaif run --checkpoint-every` folder): adds the trained-controller "
                         "protocol (Experiment 3) as methods of their own")
     p.add_argument("--trained-modes", dest="trained_modes", nargs="*", default=["frozen", "adaptive"],
-                   help="the trained protocol's modes to run (frozen, adaptive, online)")
+                   help="the trained protocol's modes to run: frozen, adaptive, online (default frozen adaptive)")
     p.add_argument("--trained-networks", dest="trained_networks", type=int, nargs="*", default=[], metavar="I",
                    help="the stored networks the trained protocol deploys from (init.networks; e.g. the "
-                        "choice of scripts/experiment3_select.py); default all, by init.assignment")
+                        "choice of scripts/experiment3_select.py) (default: every stored network, by init.assignment)")
     p.add_argument("--seeds", type=int, default=0,
                    help="Fig. 6 / Tables 1-4 envs per shape and cell (overrides the preset; Tables 5-6 draw "
                         "bisection_block to bisection_cap per shape and point, sequentially)")

@@ -8,6 +8,13 @@ import sys
 
 from experiments.cli.common import BACKEND_HELP
 
+# Each flag and the RunConfig field it sets; a flag left out keeps the field's default, which
+# its help states (tests/test_cli_help.py checks the two agree).
+FLAG_FIELDS = {"shape": "env.shape", "backend": "env.backend", "task": "env.task", "case": "env.case",
+               "deviation": "env.deviation", "target_deg": "env.target_deg", "envs": "envs",
+               "iterations": "iterations", "seed": "seed", "chunk": "chunk", "devices": "devices",
+               "init_from": "init.path", "init_assignment": "init.assignment", "init_mode": "init.mode"}
+
 
 def run_config_from_args(args):
     """The fully resolved RunConfig of the command line (validated, nothing compiled yet)."""
@@ -16,17 +23,11 @@ def run_config_from_args(args):
     if args.config:
         with open(args.config) as f:
             base = RunConfig.from_dict(json.load(f))
-    shape = "mixed" if args.shape == "all" else args.shape
     changes = {}
-    for flag, field in (("backend", "env.backend"), ("task", "env.task"), ("case", "env.case"), ("deviation", "env.deviation"),
-                        ("target_deg", "env.target_deg"), ("envs", "envs"), ("iterations", "iterations"),
-                        ("seed", "seed"), ("chunk", "chunk"), ("devices", "devices"), ("init_from", "init.path"),
-                        ("init_assignment", "init.assignment"), ("init_mode", "init.mode")):
+    for flag, field in FLAG_FIELDS.items():
         value = getattr(args, flag)
         if value is not None:
-            changes[field] = value
-    if args.shape is not None:
-        changes["env.shape"] = shape
+            changes[field] = "mixed" if flag == "shape" and value == "all" else value
     if args.chunk is None and args.iterations is not None:
         import math
         # The progress-bar chunk must divide the budget; keep it <= the default.
@@ -79,22 +80,31 @@ def cmd_run(args) -> int:
 
 def add_commands(sub) -> None:
     run = sub.add_parser("run", help="run a batch of NetAIF networks on the valve env")
-    run.add_argument("--shape", default=None, help="square, triangle, circle, mixed or all (= mixed)")
-    run.add_argument("--task", default=None, help="turn or full")
-    run.add_argument("--backend", default=None, help=BACKEND_HELP)
-    run.add_argument("--envs", type=int, default=None)
-    run.add_argument("--iterations", type=int, default=None)
-    run.add_argument("--seed", type=int, default=None)
-    run.add_argument("--case", default=None)
-    run.add_argument("--deviation", type=float, default=None)
-    run.add_argument("--target-deg", dest="target_deg", type=float, default=None)
-    run.add_argument("--chunk", type=int, default=None, help="iterations per compiled call")
+    run.add_argument("--shape", default=None,
+                     help="square, triangle, circle, mixed or all (= mixed) (default square)")
+    run.add_argument("--task", default=None, help="turn (starts grasped) or full (reach, grasp, turn) (default turn)")
+    run.add_argument("--backend", default=None, help=BACKEND_HELP + " (default auto)")
+    run.add_argument("--envs", type=int, default=None,
+                     help="envs in the batch, each with its own network (default 12)")
+    run.add_argument("--iterations", type=int, default=None, help="control steps per env (default 2000)")
+    run.add_argument("--seed", type=int, default=None,
+                     help="PRNG seed of the physics draws and the networks (default 0)")
+    run.add_argument("--case", default=None,
+                     help="randomization case: default, A (all physics), B (motor torque) or C (friction) "
+                          "(default: default)")
+    run.add_argument("--deviation", type=float, default=None,
+                     help="how far the case's physics deviates from nominal, as a fraction (default 0.0)")
+    run.add_argument("--target-deg", dest="target_deg", type=float, default=None,
+                     help="the goal rotation in degrees (default 45.0)")
+    run.add_argument("--chunk", type=int, default=None,
+                     help="iterations per compiled call (default 100; with --iterations, the greatest common "
+                          "divisor of the two)")
     run.add_argument("--config", default=None, help="a RunConfig JSON (e.g. a sweep's best) to start from")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override any field, e.g. --set network.threshold=0.3")
     run.add_argument("--devices", type=int, default=None,
-                     help="split the envs over this many devices (0: all, the default; every "
-                          "process's under --distributed)")
+                     help="split the envs over this many devices (default 0: all; every process's under "
+                          "--distributed)")
     run.add_argument("--exact", action="store_true",
                      help="exact CPU arithmetic (no FMA): a batch split over several CPU devices "
                           "equals one device bit for bit; ~12%% slower on the CPU (also: NETAIF_JAX_EXACT=1)")
@@ -105,9 +115,11 @@ def add_commands(sub) -> None:
                      help="start from trained networks: a run folder with checkpoints (--checkpoint-every) "
                           "or a controller file (netaif export); default: random weights")
     run.add_argument("--init-assignment", dest="init_assignment", default=None,
-                     help="which trained network each env gets: own_index (default), best_per_shape, best")
+                     help="which trained network each env gets: best_per_shape (default; the lowest-final-error "
+                          "network of the env's handle shape), own_index (env i the network of source env i), best "
+                          "(one network for all)")
     run.add_argument("--init-mode", dest="init_mode", default=None,
-                     help="what Algorithm 1 does to a trained start: frozen (default: no redraws), "
+                     help="what Algorithm 1 does to a trained start: frozen (default; no redraws), "
                           "adaptive (the noise-aware essential test alone), online (the rule as configured)")
     run.add_argument("--out", default="runs/latest")
     run.add_argument("--json", action="store_true")

@@ -47,13 +47,14 @@ def add_commands(sub) -> None:
     p.add_argument("space", help="search space file (see sweeps/spaces/)")
     p.add_argument("--strategy", default="grid", help=", ".join(STRATEGIES))
     p.add_argument("--backend", default=None, help=BACKEND_HELP + " (default: the space's base, else auto)")
-    p.add_argument("--trials", type=int, default=0, help="configurations to draw (random, optuna, halving)")
+    p.add_argument("--trials", type=int, default=0,
+                   help="configurations to draw (random, optuna, halving) (default 0)")
     p.add_argument("--batch-trials", dest="batch_trials", type=int, default=64,
                    help="trials (configuration x seed) per compiled batch")
     p.add_argument("--seed", type=int, default=0, help="seed of the random / Optuna proposals")
     p.add_argument("--eta", type=int, default=3, help="halving: keep the best 1/eta per rung")
     p.add_argument("--rungs", type=int, default=3, help="halving: number of rungs")
-    p.add_argument("--devices", type=int, default=0, help="local devices to shard over (0: all)")
+    p.add_argument("--devices", type=int, default=0, help="local devices to shard over (default 0: all)")
     p.add_argument("--metric", default=None, help="objective metric (default: the space's, or median final error)")
     p.add_argument("--iterations-weight", dest="iterations_weight", type=float, default=None)
     p.add_argument("--bytes-weight", dest="bytes_weight", type=float, default=None)
