@@ -226,7 +226,10 @@ def _check_same_spec(spec: GridSpec, out: str) -> None:
         if saved.get(key) != now[key]:
             raise ConfigError(f"{out!r} holds grid {saved.get('name')!r} run with {key} = {saved.get(key)!r}; "
                               f"this spec says {now[key]!r}. Use another --out")
+    # A method field added since the folder was written reads as its default.
+    defaults = json.loads(json.dumps(dataclasses.asdict(MethodSpec(method="", timesteps=0))))
     for label, method in saved.get("methods", {}).items():
+        method = {**{k: v for k, v in defaults.items() if k not in ("method", "timesteps")}, **method}
         grown = label in now["methods"] and now["methods"][label]["timesteps"] >= method["timesteps"]
         if label in now["methods"] and grown:
             method = dict(method, timesteps=now["methods"][label]["timesteps"])

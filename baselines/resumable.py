@@ -72,9 +72,15 @@ def segment_plan(method: Method, hyper: Dict, segment_steps: int) -> Dict:
 
 
 def _fixed(record: Dict) -> Dict:
-    """What a resumed run must share with the saved one (the budget may grow by whole epochs)."""
+    """What a resumed run must share with the saved one (the budget may grow by whole epochs).
+
+    The env config is compared by its non-default fields, read through today's ValveConfig, so a
+    field added to the env since the run started, at its default, does not refuse the run."""
+    from envs.config_util import non_default
+    from envs.valve.config import ValveConfig
     hyper = {k: v for k, v in record["hyperparameters"].items() if k not in ("num_timesteps", "num_evals")}
-    return {"method": record["method"], "hyperparameters": hyper, "env": record["env"],
+    return {"method": record["method"], "hyperparameters": hyper,
+            "env": non_default(ValveConfig.from_dict(record["env"])),
             "seed": record["seed"], "env_steps_per_epoch": record["env_steps_per_epoch"]}
 
 

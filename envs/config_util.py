@@ -63,6 +63,30 @@ def to_dict(config: Any) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(config)))
 
 
+def non_default(config: Any) -> dict:
+    """to_dict(config) without the leaves (at any depth) that equal the config class's defaults.
+
+    What a resume check or a stage hash should compare: a field added to a config later, at its
+    default, then changes nothing (a run or stage written before the field existed still
+    matches), while any field set away from its default still counts.
+    """
+    def strip(values: dict, defaults: dict) -> dict:
+        out = {}
+        for key, value in values.items():
+            default = defaults.get(key, _MISSING)
+            if isinstance(value, dict) and isinstance(default, dict):
+                inner = strip(value, default)
+                if inner:
+                    out[key] = inner
+            elif value != default:
+                out[key] = value
+        return out
+    return strip(to_dict(config), to_dict(type(config)()))
+
+
+_MISSING = object()
+
+
 def to_json(config: Any, indent: int = 2) -> str:
     return json.dumps(dataclasses.asdict(config), indent=indent, sort_keys=True)
 

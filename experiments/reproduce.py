@@ -437,7 +437,8 @@ def trained_fingerprint(grid: "NetaifGrid") -> str:
     resolves), the stored networks' record, and their weights' bytes (a network retrained in
     place is evaluated again). A different --trained, --trained-modes or --trained-networks
     thus names other stages: recomputed, never read from the old ones."""
-    digest = hashlib.sha256(json.dumps({"run": grid.run.to_dict(), "source": grid.trained.source},
+    from envs.config_util import non_default
+    digest = hashlib.sha256(json.dumps({"run": non_default(grid.run), "source": grid.trained.source},
                                        sort_keys=True, default=str).encode())
     for name in ("w_ih", "w_hh", "w_ho", "position_ih", "position_hh", "position_ho", "uniselector_table",
                  "shape_ids", "final_error_deg"):
@@ -726,7 +727,10 @@ def render_videos(cfg: ReproduceConfig, base: RunConfig, out_dir: str, log, stor
 
 
 def config_hash(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str]) -> str:
-    text = json.dumps({"reproduce": cfg.to_dict(), "netaif": base.to_dict(), "baselines": list(baseline_dirs)},
+    # Non-default fields only: a config field added later, at its default, leaves the hash (and
+    # so every stored stage) as it was.
+    from envs.config_util import non_default
+    text = json.dumps({"reproduce": non_default(cfg), "netaif": non_default(base), "baselines": list(baseline_dirs)},
                       sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

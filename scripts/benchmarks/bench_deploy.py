@@ -53,11 +53,18 @@ def build_artifact(changes: dict, path: str) -> dict:
     net_state = jax.vmap(network.init_state, in_axes=(experiment.params_in_axes, 0, None))(
         params, jax.random.split(jax.random.PRNGKey(2), 1), experiment.choices)
     manifest, tensors = export.controller_artifact(
-        experiment, params, SimpleNamespace(net_state=net_state), 0, {"note": "untrained, for timing"})
+        experiment, params, SimpleNamespace(net_state=net_state, shape_ids=_shape_ids(run)), 0,
+        {"note": "untrained, for timing"})
     size = deploy.write_artifact(path, manifest, tensors)
     return {"file_bytes": size, **experiment.topology.counts(),
             "weight_and_signal_bytes": int(tensors["weights"].nbytes + tensors["edge_src"].nbytes
                                            + tensors["edge_dst"].nbytes + 4 * experiment.topology.nodes)}
+
+
+def _shape_ids(run):
+    """The one env's handle (the exported file records it): the config's, square for "mixed"."""
+    from envs.valve.config import SHAPES
+    return np.asarray([SHAPES.index(run.env.shape) if run.env.shape in SHAPES else 0])
 
 
 def time_calls(fn, inputs, repeats: int) -> np.ndarray:
