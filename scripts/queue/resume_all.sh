@@ -10,5 +10,9 @@ if [[ -d state ]]; then
 fi
 rm -f runs/queue/STOP
 mkdir -p runs/queue
-nohup scripts/queue/lowprio.sh python scripts/queue/run_queue.py scripts/queue/jobs.json >> runs/queue/queue.log 2>&1 &
-echo "queue started (pid $!); stop it with: touch runs/queue/STOP"
+tree="${NETAIF_QUEUE_TREE:-/work/queue-tree}"
+scripts/queue/worktree.sh "$tree"       # committed code only: edits here never reach a running job
+cd "$tree"
+PYTHONPATH="$tree" nohup scripts/queue/lowprio.sh python scripts/queue/run_queue.py scripts/queue/jobs.json \
+  >> runs/queue/queue.log 2>&1 &
+echo "queue started from $tree (pid $!); stop it with: touch runs/queue/STOP"
