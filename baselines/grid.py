@@ -91,11 +91,19 @@ class GridSpec:
             spec = MethodSpec(**{**entry, "set": dict(entry.get("set", {})), "env": dict(entry.get("env", {})),
                                  "train_env": dict(entry.get("train_env", {})),
                                  "judge_at": tuple(int(b) for b in entry.get("judge_at", ()))})
+            method = methods.get(spec.method, f"methods.{label}.method", trained=True)
+            prefill = 0
+            if spec.judge_at:
+                from baselines import rl
+                hyper = rl.hyperparameters(method, _overrides(spec, int(data.get("eval_iterations", 2000))))
+                prefill = method.agent.training_plan({**hyper, "num_evals": 2})["prefill_env_steps"]
             for budget in spec.judge_at:
-                if budget <= 0 or budget >= spec.timesteps or (spec.segment_steps and budget % spec.segment_steps):
-                    fail(f"methods.{label}.judge_at", budget, f"must be below timesteps ({spec.timesteps:,}) and a "
-                         f"multiple of segment_steps ({spec.segment_steps:,}), so the run judged there trains on "
-                         "as the same run")
+                if budget <= prefill or budget >= spec.timesteps or not spec.segment_steps or \
+                        (budget - prefill) % spec.segment_steps:
+                    fail(f"methods.{label}.judge_at", budget, f"must be below timesteps ({spec.timesteps:,}) and "
+                         f"the replay prefill ({prefill:,}) plus a multiple of segment_steps "
+                         f"({spec.segment_steps:,}, which must be set), so the run judged there trains on as "
+                         "the same run")
             for part in ("env", "train_env"):
                 from envs.valve.config import ValveConfig
                 try:

@@ -46,21 +46,24 @@ class Stopped(Exception):
         self.env_steps, self.epochs_done, self.epochs = env_steps, epochs_done, epochs
 
 
-def with_epochs(hyper: Dict, segment_steps: int) -> Dict:
-    """`hyper` with num_evals set from segment_steps (0: unchanged)."""
+def with_epochs(method: Method, hyper: Dict, segment_steps: int) -> Dict:
+    """`hyper` with num_evals set from segment_steps (0: unchanged): epochs of at most
+    segment_steps training env steps, after the method's replay prefill (SAC's), so that a
+    budget of prefill + k x segment_steps is k epochs of exactly segment_steps."""
     if not isinstance(segment_steps, int) or segment_steps < 0:
         fail("segment_steps", segment_steps, "must be 0 (brax's num_evals sets the epochs) or a positive "
              "number of env steps per epoch")
     if segment_steps == 0:
         return dict(hyper)
-    epochs = -(-int(hyper["num_timesteps"]) // segment_steps)
+    prefill = method.agent.training_plan({**hyper, "num_evals": 2})["prefill_env_steps"]
+    epochs = max(-(-(int(hyper["num_timesteps"]) - prefill) // segment_steps), 1)
     return {**hyper, "num_evals": epochs + 1}
 
 
 def segment_plan(method: Method, hyper: Dict, segment_steps: int) -> Dict:
     """How the run splits into epochs (each a checkpoint): fails before compiling when an
     epoch would be smaller than one of the method's iterations."""
-    hyper = with_epochs(hyper, segment_steps)
+    hyper = with_epochs(method, hyper, segment_steps)
     epochs = max(int(hyper.get("num_evals", 1)) - 1, 1)
     plan = method.agent.training_plan(hyper)
     per_iteration = plan["env_steps_per_iteration"]
@@ -98,7 +101,7 @@ def train(method: Method, env, seed: int, overrides: Dict, directory: str, segme
     """
     from baselines import rl
     from netaif_jax import checkpoint, runtime
-    hyper = with_epochs(rl.hyperparameters(method, overrides), segment_steps)
+    hyper = with_epochs(method, rl.hyperparameters(method, overrides), segment_steps)
     plan = segment_plan(method, hyper, 0)
     recorded_hyper = json.loads(json.dumps(dict(hyper, network=dict(hyper.get("network") or {})), default=str))
     from baselines import models
