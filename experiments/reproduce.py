@@ -380,10 +380,18 @@ def baseline_stage(index: int, run_dir: Optional[str]) -> Tuple[str, str]:
 
 
 # ----- the whole reproduction ----------------------------------------------------------------------
-def _method_name(run_dir: str) -> str:
-    """The report's name of a trained baseline run: its method, upper case (PPO, SAC-HER)."""
-    with open(os.path.join(run_dir, "summary.json")) as f:
-        return str(json.load(f).get("method", os.path.basename(os.path.normpath(run_dir)))).upper()
+def _method_name(run_dir: str, all_dirs: Sequence[str] = ()) -> str:
+    """The report's name of a trained baseline run: its method, upper case (PPO, SAC-HER), and
+    its training seed where several runs of the method are reported ("PPO seed 1"), so each
+    seed keeps its own column, curve and bisection."""
+    def method_and_seed(path):
+        with open(os.path.join(path, "summary.json")) as f:
+            summary = json.load(f)
+        return (str(summary.get("method", os.path.basename(os.path.normpath(path)))).upper(),
+                (summary.get("config") or {}).get("seed"))
+    method, seed = method_and_seed(run_dir)
+    same = [d for d in all_dirs if method_and_seed(d)[0] == method]
+    return f"{method} seed {seed}" if len(same) > 1 else method
 
 
 def results_frame(method: str, rows: Sequence[Tuple[Cell, int]], result: dict, batch_no: int,
@@ -628,9 +636,9 @@ def run_all(cfg: ReproduceConfig, base: RunConfig, baseline_dirs: Sequence[str],
 
         def baseline_batch(rows, batch_no, run_dir=run_dir):
             result, info = evaluate_baseline(run_dir, cfg, base, rows, log, batch_no=batch_no - 1, size=cfg.batch_envs)
-            return result, {"name": "PD" if run_dir is None else info["method"].upper(), "info": info}
+            return result, {"name": "PD" if run_dir is None else _method_name(run_dir, baseline_dirs), "info": info}
 
-        name = "PD" if run_dir is None else _method_name(run_dir)
+        name = "PD" if run_dir is None else _method_name(run_dir, baseline_dirs)
         # A retrained run in the same folder is evaluated again (its fingerprint changes).
         runs[name] = bisect(name, f"{stage}_{fingerprint}", baseline_batch)
         methods[name] = runs[name].first_meta["info"]

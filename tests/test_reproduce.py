@@ -283,3 +283,18 @@ def test_the_sequential_driver_stops_points_packs_batches_and_a_kill_loses_one_b
     _, _, _, finished = _drive(budget, calls := [])
     assert calls == list(range(3, 13)) and not finished.stopped
     pd.testing.assert_frame_equal(pd.concat(finished.frames, ignore_index=True), table)
+
+
+def test_several_seeds_of_one_rl_method_keep_their_own_names(tmp_path):
+    """Three PPO runs in one report are "PPO seed 0/1/2" (each its own column, curve and
+    bisection), a lone SAC run stays "SAC"."""
+    import json as _json
+    from experiments.reproduce import _method_name
+    dirs = []
+    for method, seed in (("ppo", 0), ("ppo", 1), ("ppo", 2), ("sac", 0)):
+        path = tmp_path / f"{method}_{seed}"
+        path.mkdir()
+        (path / "summary.json").write_text(_json.dumps({"method": method, "config": {"seed": seed}}))
+        dirs.append(str(path))
+    assert [_method_name(d, dirs) for d in dirs] == ["PPO seed 0", "PPO seed 1", "PPO seed 2", "SAC"]
+    assert _method_name(dirs[0], dirs[:1]) == "PPO"
