@@ -78,10 +78,14 @@ def training_plan(hyper: Dict) -> Dict:
 
 def make_loop(method, env, hyper: Dict, seed: int):
     """The run's loop (baselines/agents/ppo_loop.py) with the env's own domain randomization."""
-    from baselines.agents import ppo_loop
+    from baselines.agents import episodes, ppo_loop
+    # hyper["fresh_episodes"] (ours, not brax's; default off): every finished training episode
+    # starts afresh, drawing its goal and disturbance again (episodes.py), where brax's wrap
+    # restarts each env from its first state with the draws of the run's start.
     return ppo_loop.Loop(env, hyper, seed, plan=training_plan(hyper),
                          network_factory=network_factory(hyper.get("network") or {}),
-                         randomization_fn=env.brax_randomization_fn())
+                         randomization_fn=env.brax_randomization_fn(),
+                         wrap_env_fn=episodes.fresh_episodes_wrap if hyper.get("fresh_episodes") else None)
 
 
 def learner_update_flops(nets, params: Dict, hyper: Dict, observation_size: int, action_size: int

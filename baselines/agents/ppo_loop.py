@@ -90,14 +90,12 @@ class Loop:
         self._key_policy, self._key_value = jax.random.split(global_key)
         self._key_envs = jax.random.split(key_env, self.num_envs)
 
-        wrap = wrap_env_fn or brax_envs.training.wrap
-
-        def wrapped(count, rng_key):
+        def wrapped(count, rng_key, wrap=brax_envs.training.wrap):
             rand = None
             if randomization_fn is not None:
                 rand = functools.partial(randomization_fn, rng=jax.random.split(rng_key, count))
             return wrap(env, episode_length=episode_length, action_repeat=repeat, randomization_fn=rand)
-        self.env = wrapped(self.num_envs, key_env)
+        self.env = wrapped(self.num_envs, key_env, wrap_env_fn or brax_envs.training.wrap)
         self.action_size = env.action_size
 
         normalize = running_statistics.normalize if h.get("normalize_observations", True) else (lambda x, y: x)
@@ -172,6 +170,7 @@ class Loop:
 
         eval_envs = int(h.get("num_eval_envs", 128))
         self.evaluator = acting.Evaluator(
+            # brax's plain wrap: the evaluation runs one episode per env from a fresh reset either way
             wrapped(eval_envs, eval_key), functools.partial(self.make_policy, deterministic=False),
             num_eval_envs=eval_envs, episode_length=episode_length, action_repeat=repeat, key=eval_key)
         # Committed like a restored state, so its first evaluation compiles what all later ones run.

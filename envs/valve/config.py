@@ -24,6 +24,7 @@ CONES: Tuple[str, ...] = ("elliptic", "pyramidal")
 CIRCLE_GEOMS: Tuple[str, ...] = ("cylinder", "capsule")
 REWARDS: Tuple[str, ...] = ("dense", "shaped", "sparse")
 FILTERS: Tuple[str, ...] = ("none", "kalman", "kalman+lowpass")  # paper Table 6 cases A, B, C
+DISTURBANCE_DRAWS: Tuple[str, ...] = ("none", "one_row")
 # Physics implementation behind the env (envs/valve/physics.py): MJX's JAX pipeline, the
 # native MuJoCo C engine (through mujoco.rollout), or "auto": MJX on an accelerator, native
 # MuJoCo on a CPU. Runs record the resolved name.
@@ -292,6 +293,13 @@ class ValveConfig:
     disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
     filter: FilterConfig = dataclasses.field(default_factory=FilterConfig)
     shaping: ShapingConfig = dataclasses.field(default_factory=ShapingConfig)   # read when reward="shaped"
+    # An RL training option (a disturbance-trained policy; "none" everywhere else): "one_row"
+    # has every reset draw one of Tables 5-6's disturbances for its env, or none (seven even
+    # choices: the six of perturbation.SCALED_FIELDS and none), at a level drawn U(0, 1) of the
+    # config's (disturbance.* holds each row's largest level), and for a noise row a filter case
+    # A, B or C at even odds (the filter's settings are filter.*). As per-env experiment values
+    # (apply_experiment), so one compiled program trains on the mixture.
+    disturbance_draw: str = "none"
 
     def __post_init__(self):
         check_choice("backend", self.backend, BACKENDS)
@@ -303,6 +311,7 @@ class ValveConfig:
         if not isinstance(self.target_random_direction, bool):
             fail("target_random_direction", self.target_random_direction, "must be true or false")
         check_choice("case", self.case, CASES)
+        check_choice("disturbance_draw", self.disturbance_draw, DISTURBANCE_DRAWS)
         check_range("deviation", self.deviation, 0.0, 1.0)
         check_positive_int("episode_length", self.episode_length)
         check_range("action_scale_rad", self.action_scale_rad, 0.0, 0.5, low_inclusive=False)

@@ -183,8 +183,24 @@ class ValveEnv(Env):
         self._filter(info, first=True)
         zero = jnp.zeros(())
         metrics = self._metrics(info, {"angle": zero, "effort": zero, "shaping": zero}, zero)
-        return State(pipeline_state=data, obs=self._observation(data, info), reward=zero,
-                     done=zero, metrics=metrics, info=info)
+        state = State(pipeline_state=data, obs=self._observation(data, info), reward=zero,
+                      done=zero, metrics=metrics, info=info)
+        if cfg.disturbance_draw == "one_row":   # static: every other config's reset is unchanged
+            state = self.apply_experiment(state, *self._draw_one_row(state.info["rng"]))
+        return state
+
+    def _draw_one_row(self, rng: jax.Array) -> Tuple[jax.Array, jax.Array]:
+        """(disturbance_gain [6], filter_stages [2]) of one env's drawn Tables 5-6 row
+        (disturbance_draw "one_row"): a row of perturbation.SCALED_FIELDS or none, evenly; its
+        level U(0, 1); for a noise row a filter case A (none), B (Kalman) or C (Kalman + low-pass)."""
+        k_row, k_level, k_case = jax.random.split(jax.random.fold_in(rng, 0x5EED), 3)
+        rows = len(perturbation.SCALED_FIELDS)
+        row = jax.random.randint(k_row, (), 0, rows + 1)        # == rows: undisturbed
+        gain = jnp.where(jnp.arange(rows) == row, jax.random.uniform(k_level), 0.0)
+        noise_row = row >= perturbation.SCALED_FIELDS.index("location_noise_m")
+        case = jnp.where(noise_row & (row < rows), jax.random.randint(k_case, (), 0, 3), 0)
+        stages = jnp.stack([case >= 1, case >= 2]).astype(jnp.float32)
+        return gain, stages
 
     def step_with(self, model, state: State, action: jax.Array) -> State:
         """One control step (ctrl_dt) of `scene.n_substeps` physics steps for one environment."""
