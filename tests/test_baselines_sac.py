@@ -76,7 +76,7 @@ def run_state(env, method_name: str, directory, overrides=TINY_SAC):
     """(loop, the run state saved in directory/run_state, its record), restored into
     loop.init() as resumable does."""
     method = methods.get(method_name)
-    loop = sac.make_loop(method, env, resumable.with_epochs(rl.hyperparameters(method, overrides), 0), 0)
+    loop = sac.make_loop(method, env, resumable.with_epochs(method, rl.hyperparameters(method, overrides), 0), 0)
     state, record = checkpoint.restore_run_state(str(directory / "run_state"), loop.init())
     return loop, state, record
 

@@ -84,8 +84,8 @@ def main(argv=None) -> int:
     print(f"brax: {brax_ms} ms per update ({rows['brax sac.train']['wall_s']:.0f} s in all)", flush=True)
 
     # Our loop, and its update step alone on batches of its own prefilled buffer.
-    hyper = resumable.with_epochs(rl.hyperparameters(method, {**overrides, "num_timesteps": prefill + 8 * per_epoch,
-                                                             "num_evals": 9}), 0)
+    hyper = resumable.with_epochs(method, rl.hyperparameters(method, {**overrides, "num_timesteps": prefill + 8 * per_epoch,
+                                                                     "num_evals": 9}), 0)
     loop = sac.make_loop(method, env, hyper, 0)
     start = time.perf_counter()
     state = loop.init()
