@@ -99,7 +99,8 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
         networks, prepare_for = trained.loader(run_config)
         # Init gives env i the shape default_shape_ids(n)[i]; the record names the networks it gets.
         chosen = trained.assign(networks, np.asarray(experiment.env.default_shape_ids(run_config.envs)),
-                                run_config.init.assignment, run_config.init.networks)
+                                run_config.init.assignment, run_config.init.networks, seed=run_config.seed,
+                                tolerance_deg=run_config.tolerance_deg)
         # What the start came from goes into config.json (and the checkpoints) before anything runs.
         run_config = run_config.replace(**{"init.source": trained.chosen_record(networks, chosen)})
         experiment = rollout.Experiment(run_config, env=experiment.env)

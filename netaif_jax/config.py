@@ -20,7 +20,7 @@ WEIGHT_DISTRIBUTIONS = ("uniform", "gaussian", "uniselector")
 OUTPUT_MAPPINGS = ("clip", "tanh", "none")
 ESSENTIAL_TESTS = ("none", "network", "channel")
 REDRAWS = ("on", "essential", "off")
-INIT_ASSIGNMENTS = ("own_index", "best_per_shape", "best")
+INIT_ASSIGNMENTS = ("own_index", "best_per_shape", "best", "sample_per_shape")
 INIT_MODES = ("frozen", "adaptive", "online")
 
 
@@ -253,7 +253,9 @@ class InitConfig(_Config):
     path: a run folder with checkpoints (`netaif run --checkpoint-every`) or a controller file
       (`netaif export`). assignment, which stored network each env gets: "own_index" (env i
       the network of source env i mod the source's envs), "best_per_shape" (every env the
-      lowest-final-error network of its handle shape), "best" (one network for all). A
+      lowest-final-error network of its handle shape), "best" (one network for all),
+      "sample_per_shape" (the envs of a shape get distinct converged networks of that shape, a
+      permutation by the run's seed: a row's n then counts distinct networks). A
       controller file holds one network: every env gets it. networks: the stored networks
       (indices) the assignment picks from; empty: all.
     mode, what Algorithm 1 does after the start (resolve_init sets network.redraws and the

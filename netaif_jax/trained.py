@@ -137,13 +137,17 @@ def check_compatible(trained: TrainedNetworks, run: RunConfig) -> None:
 
 
 def assign(trained: TrainedNetworks, shape_ids: np.ndarray, assignment: str,
-           networks: Sequence[int] = ()) -> np.ndarray:
+           networks: Sequence[int] = (), seed: int = 0, tolerance_deg: float = 0.5) -> np.ndarray:
     """Index [B] of the stored network each env gets, for the envs' handle shapes [B].
 
     own_index: the k-th env of a shape gets the (k mod N_shape)-th stored network of that shape
     (a run laid out as its source, env i gets network i; networks of any shape, -1, serve every
     shape); best_per_shape: every env the lowest-final-error network of its shape (ties: the
-    lowest index); best: the lowest-final-error network. `networks` (init.networks), where
+    lowest index); best: the lowest-final-error network; sample_per_shape: the envs of a shape
+    get distinct networks of that shape, drawn (a permutation by `seed`, cycled when there are
+    more envs than networks) from those that ended training inside tolerance_deg (all of the
+    shape's if none did), so a row without per-env randomness still has n distinct networks and
+    its spread is the spread over networks. `networks` (init.networks), where
     given, are the only stored networks any of them picks from, in the order given. A
     controller file (N = 1) gives its one network to every env."""
     shape_ids = np.asarray(shape_ids)
@@ -160,8 +164,19 @@ def assign(trained: TrainedNetworks, shape_ids: np.ndarray, assignment: str,
         return chosen
     if assignment == "best":
         return np.full(shape_ids.shape[0], int(allowed[np.argmin(trained.final_error_deg[allowed])]))
+    if assignment == "sample_per_shape":
+        chosen = np.empty(shape_ids.shape[0], np.int64)
+        rng = np.random.default_rng(seed)
+        for shape in np.unique(shape_ids):
+            candidates = _of_shape(trained, int(shape), allowed)
+            good = candidates[np.abs(trained.final_error_deg[candidates]) <= tolerance_deg]
+            pool = rng.permutation(good if good.size else candidates)
+            mine = np.nonzero(shape_ids == shape)[0]
+            chosen[mine] = pool[np.arange(mine.size) % pool.size]
+        return chosen
     if assignment != "best_per_shape":
-        fail("init.assignment", assignment, "allowed values are 'own_index', 'best_per_shape', 'best'")
+        fail("init.assignment", assignment, "allowed values are 'own_index', 'best_per_shape', 'best', "
+             "'sample_per_shape'")
     chosen = np.empty(shape_ids.shape[0], np.int64)
     for shape in np.unique(shape_ids):
         candidates = _of_shape(trained, int(shape), allowed)
@@ -213,7 +228,8 @@ def loader(run: RunConfig):
 
     def prepare_for(params_in_axes):
         def prepare(params, carry):
-            chosen = assign(networks, np.asarray(carry.shape_ids), run.init.assignment, run.init.networks)
+            chosen = assign(networks, np.asarray(carry.shape_ids), run.init.assignment, run.init.networks,
+                            seed=run.seed, tolerance_deg=run.tolerance_deg)
             return apply(carry, params, params_in_axes, networks, chosen)
         return prepare
 

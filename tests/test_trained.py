@@ -124,6 +124,13 @@ def test_assignments_pick_by_index_shape_and_error():
     assert list(trained.assign(networks, shapes, "best")) == [3] * 6
     with pytest.raises(ConfigError, match="no circle handle"):
         trained.assign(networks, np.asarray([2]), "best_per_shape")
+    # sample_per_shape: distinct networks of the env's shape, converged ones only (shape 0: 0.3 and
+    # 0.2 deg are inside 0.5; with tolerance 0.25 only network 2), a permutation by the seed.
+    sampled = trained.assign(networks, np.asarray([0, 0, 1, 1, 0]), "sample_per_shape", seed=4)
+    assert set(sampled[[0, 1]]) == {0, 2} and set(sampled[[2, 3]]) == {1, 3} and sampled[4] == sampled[0]
+    assert list(trained.assign(networks, np.asarray([0, 0]), "sample_per_shape", tolerance_deg=0.25)) == [2, 2]
+    orders = {tuple(trained.assign(networks, np.asarray([0, 0]), "sample_per_shape", seed=k)) for k in range(8)}
+    assert orders == {(0, 2), (2, 0)}                                   # the seed decides the order
     # init.networks: only the named networks are candidates, in the order named.
     assert list(trained.assign(networks, shapes, "best_per_shape", (0, 1))) == [0, 1, 0, 1, 0, 1]
     assert list(trained.assign(networks, shapes, "own_index", (2, 0, 3))) == [2, 3, 0, 3, 2, 3]

@@ -117,7 +117,8 @@ def add_commands(sub) -> None:
     run.add_argument("--init-assignment", dest="init_assignment", default=None,
                      help="which trained network each env gets: best_per_shape (default; the lowest-final-error "
                           "network of the env's handle shape), own_index (env i the network of source env i), best "
-                          "(one network for all)")
+                          "(one network for all), sample_per_shape (distinct converged networks of the env's "
+                          "shape, drawn by --seed: a row's n counts networks)")
     run.add_argument("--init-mode", dest="init_mode", default=None,
                      help="what Algorithm 1 does to a trained start: frozen (default; no redraws), "
                           "adaptive (the noise-aware essential test alone), online (the rule as configured)")
