@@ -432,10 +432,17 @@ class TurnLaw:
         self.max_angle_error_rad = float(law.get("max_angle_error_rad", 0.0))  # artifacts before it: off
         self.grasp_position_trust = float(law.get("grasp_position_trust", 0.0))   # control_laws.held_pose
         self.grasp_axis_trust = float(law.get("grasp_axis_trust", 0.0))
-        for name in ("held_position_time_s", "held_angle_time_s", "lead_time_s"):   # laws with state
-            if float(law.get(name, 0.0)) > 0:
-                raise ArtifactError(f"control_law.{name}={law[name]}: the control law's state (held-grasp "
-                                    "estimate, lead) is not in this runtime; export with it at 0")
+        if float(law.get("held_angle_time_s", 0.0)) > 0:   # needs the tool's twist: not in this runtime
+            raise ArtifactError(f"control_law.held_angle_time_s={law['held_angle_time_s']}: the held-angle "
+                                "estimate is not in this runtime; export with it at 0")
+        # The law's state (control_laws.LawState): feed-forward of the observed pose's rate
+        # (lead_time_s) and the held grasp's smoothed position offset (held_position_time_s,
+        # held_position_deadband_m), as control_laws.led_pose and held_estimate compute them.
+        self.lead_time_s = float(law.get("lead_time_s", 0.0))
+        self.held_position_time_s = float(law.get("held_position_time_s", 0.0))
+        self.held_position_deadband_m = float(law.get("held_position_deadband_m", 0.0))
+        self.control_dt_s = float(manifest["control_dt_s"])
+        self.reset()
         self.kinematics = Kinematics(manifest["kinematics"])
         self.slices, start = {}, 0
         for name, size in manifest["observation"]["fields"]:
@@ -444,13 +451,53 @@ class TurnLaw:
         self.observation_size = start
         self.damping_eye = self.damping ** 2 * np.eye(6)
 
+    def reset(self) -> None:
+        """A new episode: the law's state as control_laws.init_law_state gives it."""
+        self.steps, self.held_steps = 0, 0
+        self.previous_pos, self.previous_axis = np.zeros(3), np.zeros(3)
+        self.pos_rate, self.axis_rate = np.zeros(3), np.zeros(3)
+        self.handle_offset = np.zeros(3)
+
+    @staticmethod
+    def _gain(dt_s: float, time_s: float) -> float:
+        return -np.expm1(-dt_s / max(time_s, 1e-9))   # control_laws._smoothing_gain
+
+    def _lead(self, pos: np.ndarray, axis: np.ndarray):
+        """control_laws.led_pose: where the handle will be lead_time_s on (its smoothed rate)."""
+        dt = self.control_dt_s
+        gain = self._gain(dt, LEAD_RATE_TIME_S)
+        if self.steps > 0:
+            self.pos_rate = self.pos_rate + gain * ((pos - self.previous_pos) / dt - self.pos_rate)
+            self.axis_rate = self.axis_rate + gain * ((axis - self.previous_axis) / dt - self.axis_rate)
+        else:
+            self.pos_rate, self.axis_rate = np.zeros(3), np.zeros(3)
+        self.steps += 1
+        self.previous_pos, self.previous_axis = pos.copy(), axis.copy()
+        if self.lead_time_s <= 0:
+            return pos, axis
+        led_axis = axis + self.lead_time_s * self.axis_rate
+        return pos + self.lead_time_s * self.pos_rate, led_axis / max(float(np.linalg.norm(led_axis)), 1e-9)
+
+    def _held_position(self, observed_pos: np.ndarray, grip: np.ndarray) -> np.ndarray:
+        """control_laws.held_estimate's position: grip + its smoothed offset, less the deadband."""
+        self.held_steps += 1
+        gain = self._gain(self.control_dt_s, self.held_position_time_s)
+        self.handle_offset = self.handle_offset + gain * (observed_pos - grip - self.handle_offset)
+        size = float(np.linalg.norm(self.handle_offset))
+        shrink = 1.0
+        if self.held_position_deadband_m > 0:
+            shrink = max(size - self.held_position_deadband_m, 0.0) / max(size, 1e-12)
+        return grip + shrink * self.handle_offset
+
     def error(self, observation: np.ndarray, finger_target_m: float) -> np.ndarray:
+        """The turn law's error [7] for one observation [45]; advances the law's state (lead,
+        held offset) by one control step, as control_laws.turn_error does."""
         obs = np.asarray(observation, float)
         if obs.shape != (self.observation_size,):
             raise ValueError(f"observation must have shape ({self.observation_size},), got {obs.shape}")
         s = self.slices
-        axis = obs[s["observed_valve_axis"]]
-        handle = obs[s["observed_handle_pos_m"]]
+        observed_pos, axis = self._lead(obs[s["observed_handle_pos_m"]], obs[s["observed_valve_axis"]])
+        handle = observed_pos
         if self.grasp_position_trust > 0:   # control_laws.held_pose: the turn task holds from the start
             w = self.grasp_position_trust
             handle = (1.0 - w) * handle + w * obs[s["grip_pos_m"]]
@@ -458,6 +505,8 @@ class TurnLaw:
             w = self.grasp_axis_trust
             axis = (1.0 - w) * axis - w * obs[s["grip_axis"]]
             axis = axis / max(float(np.linalg.norm(axis)), 1e-9)
+        if self.held_position_time_s > 0:   # control_laws.held_estimate replaces the trust blend
+            handle = self._held_position(observed_pos, obs[s["grip_pos_m"]])
         angle_error = obs[s["target_angle_rad"]][0] - obs[s["observed_valve_angle_rad"]][0]
         if self.max_angle_error_rad > 0:   # control_laws.governed_angle_error
             angle_error = float(np.clip(angle_error, -self.max_angle_error_rad, self.max_angle_error_rad))
@@ -470,6 +519,11 @@ class TurnLaw:
         dq = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + self.damping_eye, task_error)
         gripper = self.gripper_gain * (0.0 - finger_target_m)
         return np.append(dq, gripper).astype(np.float32)
+
+
+# control_laws.LEAD_RATE_TIME_S, mirrored (this module imports no jax; tests/test_deploy.py checks
+# the two agree).
+LEAD_RATE_TIME_S = 0.05
 
 
 # ----- the controller --------------------------------------------------------------------------
@@ -501,6 +555,7 @@ class Controller:
               finger_target_m: Optional[float] = None) -> None:
         """A new episode: trained weights, zero signals (from_export: the exported state)."""
         self.network.reset(from_export=from_export, seed=seed)
+        self.law.reset()
         self.finger_target_m = self.initial_finger_target_m if finger_target_m is None else finger_target_m
 
     def error(self, observation: np.ndarray) -> np.ndarray:

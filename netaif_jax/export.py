@@ -91,10 +91,9 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
     run = experiment.run
     if run.env.task != "turn":
         raise ValueError("export: only the 'turn' task's control law runs in deploy.py so far")
-    for name in ("held_position_time_s", "held_angle_time_s", "lead_time_s"):
-        if getattr(run.control_law, name) > 0:
-            raise ValueError(f"export: control_law.{name}={getattr(run.control_law, name)} (a law with state: the "
-                             "held-grasp estimate or the lead) does not run in deploy.py yet; export a run with it at 0")
+    if run.control_law.held_angle_time_s > 0:   # the lead and the held position offset do run there
+        raise ValueError(f"export: control_law.held_angle_time_s={run.control_law.held_angle_time_s} (the held-angle "
+                         "estimate needs the tool's twist) does not run in deploy.py yet; export a run with it at 0")
     n_envs = int(np.asarray(carry.net_state.iteration).shape[0])
     if not 0 <= env_index < n_envs:
         raise ValueError(f"--env-index {env_index} is out of range: the checkpoint has {n_envs} envs")

@@ -289,6 +289,48 @@ def test_numpy_control_law_matches_jax_with_grasp_trust(pipeline):
     assert np.abs(errors["trusting"] - errors["plain"]).max() > 1e-3
 
 
+def test_numpy_control_law_follows_jax_with_the_lead_and_the_held_offset(pipeline):
+    """control_laws.led_pose (feed-forward of the observed pose's rate) and held_estimate's
+    position offset with its deadband, carried over steps, in both runtimes: the same errors
+    step by step while the observed handle drifts and jitters, and different ones than without."""
+    assert deploy.LEAD_RATE_TIME_S == control_laws.LEAD_RATE_TIME_S
+    experiment = pipeline["experiment"]
+    env = experiment.env
+    law_config = TRAIN.control_law.replace(lead_time_s=0.2, held_position_time_s=0.3, held_position_deadband_m=0.001)
+    controller = deploy.Controller.load(pipeline["artifact"])
+    for name in ("lead_time_s", "held_position_time_s", "held_position_deadband_m"):
+        setattr(controller.law, name, getattr(law_config, name))
+    controller.law.reset()
+    carry = pipeline["carry"]
+    models, in_axes = experiment.models(carry.model_keys, carry.shape_ids)
+    fresh = pipeline["init_fn"](jax.random.PRNGKey(7))[1].env_state
+    from envs.valve.env import observation_slice
+    step = jax.jit(jax.vmap(lambda m, s, ls: control_laws.turn_error(env, m, s, ls, law_config), in_axes=(in_axes, 0, 0)))
+    law_state = jax.vmap(lambda _: control_laws.init_law_state())(jnp.arange(TRAIN.envs))
+    rng = np.random.default_rng(0)
+    numpy_laws = [deploy.TurnLaw(controller.manifest) for _ in range(TRAIN.envs)]
+    for law in numpy_laws:
+        for name in ("lead_time_s", "held_position_time_s", "held_position_deadband_m"):
+            setattr(law, name, getattr(law_config, name))
+        law.reset()
+    drift = np.zeros(3)
+    for k in range(6):
+        drift = drift + np.asarray([0.001, -0.0005, 0.0]) + rng.normal(0, 0.0005, 3)   # a moving, noisy handle
+        info = dict(fresh.info)
+        info["observed_handle_pos_m"] = info["observed_handle_pos_m"] + jnp.asarray(drift, jnp.float32)
+        state = fresh.replace(info=info)
+        jax_error, law_state = step(models, state, law_state)
+        obs = np.asarray(state.obs).copy()
+        obs[:, observation_slice("observed_handle_pos_m")] = np.asarray(info["observed_handle_pos_m"])
+        for b in range(TRAIN.envs):
+            finger = float(np.asarray(state.pipeline_state.ctrl)[b, env.index["finger_actuators"]].mean())
+            numpy_error = numpy_laws[b].error(obs[b], finger)
+            scale = np.abs(np.asarray(jax_error)[b]).max()
+            np.testing.assert_allclose(numpy_error, np.asarray(jax_error)[b], atol=2e-5 * max(scale, 1e-3), err_msg=f"step {k}")
+    plain = controller.law.__class__(controller.manifest).error(obs[0], finger)
+    assert np.abs(plain - numpy_laws[0].error(obs[0], finger)).max() > 1e-4   # the options change the error
+
+
 def _rewrite(path, manifest, tensors, out, fix_checksum=True):
     size = deploy.write_artifact(out, manifest, tensors)
     assert size > 0
