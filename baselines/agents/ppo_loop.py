@@ -27,16 +27,14 @@ Single device: the loop is jitted, not pmapped (this project's CPU and its one-G
 from __future__ import annotations
 
 import functools
-import time
-from typing import Callable, Dict, Optional, Tuple
+from typing import Dict, Tuple
 
 import flax
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 
-from baselines.agents.loop_state import as_restored
+from baselines.agents.loop_state import EpochsAndEvaluation, as_restored
 
 
 @flax.struct.dataclass
@@ -54,7 +52,7 @@ class RunState:
     epoch: jax.Array
 
 
-class Loop:
+class Loop(EpochsAndEvaluation):
     """A PPO run's pure parts for `env` and trainer arguments `hyper` (brax ppo.train's names).
 
     init() -> RunState; epoch(state) -> (state, metrics); evaluate(state) -> (state, metrics);
@@ -191,27 +189,9 @@ class Loop:
         return as_restored(RunState(training=training, env_state=env_state, key=self._local_key,
                                     eval_key=self._eval_key, epoch=jnp.zeros((), jnp.int32)))
 
-    def epoch(self, state: RunState) -> Tuple[RunState, Dict]:
-        """One epoch of training steps. The input state is donated (do not reuse it)."""
-        start = time.perf_counter()
-        state, metrics = self._epoch(state)
-        metrics = {f"training/{k}": float(v) for k, v in metrics.items()}
-        seconds = time.perf_counter() - start
-        metrics.update({"training/sps": self.env_steps_per_epoch / seconds, "training/epoch_s": seconds})
-        return state, metrics
-
-    def evaluate(self, state: RunState) -> Tuple[RunState, Dict]:
-        """brax's evaluator on num_eval_envs fresh episodes; its key advances inside the state."""
-        self.evaluator._key = state.eval_key
-        metrics = self.evaluator.run_evaluation(self.params(state), {})
-        return state.replace(eval_key=self.evaluator._key), {k: float(np.asarray(v)) for k, v in metrics.items()}
-
     def params(self, state: RunState) -> Tuple:
         t = state.training
         return t.normalizer_params, t.params.policy, t.params.value
-
-    def epochs_done(self, state: RunState) -> int:
-        return int(state.epoch)
 
     def env_steps(self, state: RunState) -> int:
         return int(self.env_steps_per_epoch * int(state.epoch))

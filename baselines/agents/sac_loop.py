@@ -31,16 +31,14 @@ Single device: the loop is jitted, not pmapped (this project's CPU and its one-G
 from __future__ import annotations
 
 import functools
-import time
 from typing import Callable, Dict, Optional, Tuple
 
 import flax
 import jax
 import jax.numpy as jnp
-import numpy as np
 import optax
 
-from baselines.agents.loop_state import as_restored as _as_restored
+from baselines.agents.loop_state import EpochsAndEvaluation, as_restored as _as_restored
 
 # brax sac.train's defaults, for any argument `hyper` does not give.
 BRAX_DEFAULTS: Dict = dict(action_repeat=1, num_envs=1, num_eval_envs=128, learning_rate=1e-4, discounting=0.9,
@@ -69,7 +67,7 @@ class RunState:
     epoch: jax.Array
 
 
-class Loop:
+class Loop(EpochsAndEvaluation):
     """A SAC run's pure parts for `env` and trainer arguments `hyper` (brax sac.train's names).
 
     init() -> RunState (after the prefill); epoch(state) -> (state, metrics); evaluate(state)
@@ -264,27 +262,9 @@ class Loop:
             epoch=jnp.zeros((), jnp.int32)))
         return _as_restored(self._prefill(state, self._prefill_key))
 
-    def epoch(self, state: RunState) -> Tuple[RunState, Dict]:
-        """One epoch of training steps. The input state is donated (do not reuse it)."""
-        start = time.perf_counter()
-        state, metrics = self._epoch(state)
-        metrics = {f"training/{k}": float(v) for k, v in metrics.items()}
-        seconds = time.perf_counter() - start
-        metrics.update({"training/sps": self.env_steps_per_epoch / seconds, "training/epoch_s": seconds})
-        return state, metrics
-
-    def evaluate(self, state: RunState) -> Tuple[RunState, Dict]:
-        """brax's evaluator on num_eval_envs fresh episodes; its key advances inside the state."""
-        self.evaluator._key = state.eval_key
-        metrics = self.evaluator.run_evaluation(self.params(state), {})
-        return state.replace(eval_key=self.evaluator._key), {k: float(np.asarray(v)) for k, v in metrics.items()}
-
     def params(self, state: RunState) -> Tuple:
         t = state.training
         return t.normalizer_params, t.policy_params
-
-    def epochs_done(self, state: RunState) -> int:
-        return int(state.epoch)
 
     def env_steps(self, state: RunState) -> int:
         """Env steps trained, the prefill's included (sac.training_plan's count)."""
