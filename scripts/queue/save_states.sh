@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # End of a session: copy the unfinished runs' states into state/ (committed), so the next
 # session's resume_all.sh puts them back and the runs go on as the same runs.
-# Usage: scripts/queue/save_states.sh runs/rl-r6 [runs/...]
+# Usage: scripts/queue/save_states.sh runs/rl-r6 runs/rl-r5 [runs/...]
 # A finished run (summary.json evaluated at its full budget, marked done in runs/queue/done)
 # keeps only its summaries and policy under docs/; its state is not saved (it never resumes).
 set -euo pipefail
