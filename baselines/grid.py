@@ -94,9 +94,9 @@ class GridSpec:
             method = methods.get(spec.method, f"methods.{label}.method", trained=True)
             prefill = 0
             if spec.judge_at:
-                from baselines import rl
+                from baselines import resumable, rl
                 hyper = rl.hyperparameters(method, _overrides(spec, int(data.get("eval_iterations", 2000))))
-                prefill = method.agent.training_plan({**hyper, "num_evals": 2})["prefill_env_steps"]
+                prefill = resumable.prefill_env_steps(method, hyper)
             for budget in spec.judge_at:
                 if budget <= prefill or budget >= spec.timesteps or not spec.segment_steps or \
                         (budget - prefill) % spec.segment_steps:

@@ -46,6 +46,11 @@ class Stopped(Exception):
         self.env_steps, self.epochs_done, self.epochs = env_steps, epochs_done, epochs
 
 
+def prefill_env_steps(method: Method, hyper: Dict) -> int:
+    """Env steps the method spends before its first epoch (SAC's replay prefill; PPO: 0)."""
+    return int(method.agent.training_plan({**hyper, "num_evals": 2})["prefill_env_steps"])
+
+
 def with_epochs(method: Method, hyper: Dict, segment_steps: int) -> Dict:
     """`hyper` with num_evals set from segment_steps (0: unchanged): epochs of at most
     segment_steps training env steps, after the method's replay prefill (SAC's), so that a
@@ -55,7 +60,7 @@ def with_epochs(method: Method, hyper: Dict, segment_steps: int) -> Dict:
              "number of env steps per epoch")
     if segment_steps == 0:
         return dict(hyper)
-    prefill = method.agent.training_plan({**hyper, "num_evals": 2})["prefill_env_steps"]
+    prefill = prefill_env_steps(method, hyper)
     epochs = max(-(-(int(hyper["num_timesteps"]) - prefill) // segment_steps), 1)
     return {**hyper, "num_evals": epochs + 1}
 
