@@ -9,7 +9,12 @@ tree="${1:-/work/queue-tree}"
 if [[ ! -d "$tree" ]]; then
   git -C "$main" worktree add --detach "$tree" HEAD >/dev/null
 else
-  git -C "$tree" checkout -q --detach "$(git -C "$main" rev-parse HEAD)"
+  # The links below stand where tracked files are (docs/report-full, docs/cpu_ledger.tsv):
+  # take them away and force the checkout, or git refuses to move over them.
+  for link in runs docs/report-full docs/cpu_ledger.tsv; do
+    [[ -L "$tree/$link" ]] && rm -f "$tree/$link"
+  done
+  git -C "$tree" checkout -q -f --detach "$(git -C "$main" rev-parse HEAD)"
 fi
 mkdir -p "$main/runs" "$main/docs/report-full"
 touch "$main/docs/cpu_ledger.tsv"
