@@ -107,14 +107,13 @@ def test_lead_extrapolates_a_moving_handle_and_is_off_by_default():
     np.testing.assert_array_equal(led_off, pos.astype(np.float32))
 
 
-@pytest.mark.parametrize("field", ["held_position_time_s", "held_angle_time_s", "lead_time_s"])
-def test_export_refuses_a_law_with_state_the_numpy_runtime_lacks(field):
-    """deploy.py mirrors the stateless turn law only: exporting a run with a stateful option
-    fails before anything is written, naming the field (instead of a controller that acts
-    differently from the run it came from)."""
+def test_export_refuses_a_law_with_state_the_numpy_runtime_lacks():
+    """deploy.py runs the lead and the held position (tests/test_deploy.py checks they act alike)
+    but not the held-angle estimate: exporting a run with it fails before anything is written,
+    naming the field (instead of a controller that acts differently from the run it came from)."""
     import types
     from netaif_jax import export
     from netaif_jax.config import RunConfig
-    run = RunConfig().replace(**{f"control_law.{field}": 1.0})
-    with pytest.raises(ValueError, match=f"control_law.{field}"):
+    run = RunConfig().replace(**{"control_law.held_angle_time_s": 1.0})
+    with pytest.raises(ValueError, match="control_law.held_angle_time_s"):
         export.controller_artifact(types.SimpleNamespace(run=run), None, None, 0, {})
