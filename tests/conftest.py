@@ -17,6 +17,7 @@ Every rollout is 100 control steps (200 physics steps).
 from __future__ import annotations
 
 import math
+import os
 
 from netaif_jax import runtime
 
@@ -209,3 +210,18 @@ HEAVY_FILES_FIRST = ("test_env.py", "test_backends.py", "test_reproduce.py", "te
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(HEAVY_FILES_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
+
+
+# Profiling the suite's compiles (issue 49): NETAIF_COMPILE_LOG=FILE appends one line per XLA
+# compile (test, seconds) from every worker, so a compile count and cost per test file can be read
+# with scripts/benchmarks/suite_compiles.py. Off by default: it changes nothing the tests assert.
+if os.environ.get("NETAIF_COMPILE_LOG"):
+    from jax import monitoring as _monitoring
+
+    def _log_compile(event: str, duration_s: float, **_) -> None:
+        if event == "/jax/core/compile/backend_compile_duration":
+            test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
+            with open(os.environ["NETAIF_COMPILE_LOG"], "a") as f:
+                f.write(f"{test}\t{duration_s:.3f}\n")
+
+    _monitoring.register_event_duration_secs_listener(_log_compile)

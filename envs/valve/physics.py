@@ -7,7 +7,7 @@ and sensor noise, once. Only what sits here differs per backend (`ValveConfig.ba
   - reading back what the env observes (`Frames`) and the grip-site Jacobian.
 
 "mjx": MJX's JAX pipeline (mjx.Model / mjx.Data), compiled into the program.
-"mujoco": the C engine through `mujoco.rollout` and `jax.pure_callback` (envs/mujoco_batch.py);
+"mujoco": the C engine through `mujoco.rollout` and a named XLA FFI target (envs/mujoco_batch.py, envs/ffi_callback.py);
   the model pytree holds only the fields randomization varies, and the data pytree carries
   the full physics state, its warm start and the frame sensors the env reads
   (scene.NATIVE_SENSORS). ~600x faster than MJX on a CPU for this scene (BENCHMARKS.md).
@@ -173,6 +173,15 @@ class NativeData:
     sensordata: jax.Array    # [nsensordata] scene.NATIVE_SENSORS, at the start of the last substep
 
 
+def _model_digest(mj_model, n_substeps: int) -> str:
+    """12 hex digits naming a compiled MjModel (its binary form) and the substeps per control step."""
+    import hashlib
+    import mujoco
+    buffer = np.zeros(mujoco.mj_sizeModel(mj_model), np.uint8)
+    mujoco.mj_saveModel(mj_model, None, buffer)
+    return hashlib.sha256(buffer.tobytes() + f"|{n_substeps}|{NATIVE_MODEL_FIELDS}".encode()).hexdigest()[:12]
+
+
 class MujocoPhysics:
     """Native MuJoCo: rollout's C threads step the whole batch in one host call per control step."""
 
@@ -200,6 +209,14 @@ class MujocoPhysics:
             start += size
         if start != mj_model.nsensordata:
             raise ValueError(f"sensor layout ({start} values) does not match the model ({mj_model.nsensordata})")
+        # The host step as named XLA FFI targets, not pure_callbacks, so programs that step native
+        # physics can be stored in the persistent compilation cache (envs/ffi_callback.py). The name
+        # carries a digest of the compiled model and the substep count: a later process that builds
+        # the same env registers the same name, and a cached program finds its target by it.
+        from envs import ffi_callback
+        digest = _model_digest(mj_model, self.n_substeps)
+        self._step_target = ffi_callback.register(f"netaif_native_step_{digest}", self._fill(self._host_step))
+        self._sensors_target = ffi_callback.register(f"netaif_native_sensors_{digest}", self._fill(self._host_sensors))
         device = jax.local_devices()[0]
         self.sys = NativeModel(**{name: jax.device_put(np.asarray(getattr(mj_model, name), np.float32), device)
                                   for name in NATIVE_MODEL_FIELDS})
@@ -214,9 +231,8 @@ class MujocoPhysics:
         qvel = jnp.zeros(m.nv, jnp.float32)
         state = jnp.concatenate([jnp.zeros(1), qpos, qvel, jnp.zeros(m.na)]).astype(jnp.float32)
         control = self._control(ctrl, mocap_pos, mocap_quat)
-        sensors = jax.pure_callback(
-            self._host_sensors, jax.ShapeDtypeStruct((m.nsensordata,), jnp.float32),
-            *self._fields(model), state, control, vmap_method="broadcast_all")
+        sensors = jax.ffi.ffi_call(self._sensors_target, jax.ShapeDtypeStruct((m.nsensordata,), jnp.float32),
+                                   vmap_method="broadcast_all")(*self._fields(model), state, control)
         return NativeData(qpos=qpos.astype(jnp.float32), qvel=qvel, ctrl=ctrl, mocap_pos=mocap_pos,
                           mocap_quat=mocap_quat, state_hi=state, state_lo=jnp.zeros_like(state),
                           warmstart=jnp.zeros(m.nv, jnp.float32), sensordata=sensors)
@@ -226,9 +242,9 @@ class MujocoPhysics:
         nstate = self.stepper.nstate
         shapes = (jax.ShapeDtypeStruct((nstate,), jnp.float32), jax.ShapeDtypeStruct((nstate,), jnp.float32),
                   jax.ShapeDtypeStruct((m.nv,), jnp.float32), jax.ShapeDtypeStruct((m.nsensordata,), jnp.float32))
-        hi, lo, warmstart, sensors = jax.pure_callback(
-            self._host_step, shapes, *self._fields(model), data.state_hi, data.state_lo, data.warmstart,
-            self._control(data.ctrl, data.mocap_pos, data.mocap_quat), vmap_method="broadcast_all")
+        hi, lo, warmstart, sensors = jax.ffi.ffi_call(self._step_target, shapes, vmap_method="broadcast_all")(
+            *self._fields(model), data.state_hi, data.state_lo, data.warmstart,
+            self._control(data.ctrl, data.mocap_pos, data.mocap_quat))
         state = hi + lo
         return data.replace(qpos=state[self._qpos], qvel=state[self._qvel], state_hi=hi, state_lo=lo,
                             warmstart=warmstart, sensordata=sensors)
@@ -254,6 +270,15 @@ class MujocoPhysics:
         return jnp.concatenate([jac_pos.T, axes.T], axis=0)
 
     # ----- host side ---------------------------------------------------------------------
+    @staticmethod
+    def _fill(host_fn):
+        """host_fn(*arrays) -> array or tuple, as an ffi_callback function that fills its results."""
+        def fill(args, results):
+            values = host_fn(*args)
+            for result, value in zip(results, values if isinstance(values, tuple) else (values,)):
+                result[...] = value
+        return fill
+
     def _host_fields(self, arrays):
         from envs.mujoco_batch import flatten_batch
         n = len(NATIVE_MODEL_FIELDS)

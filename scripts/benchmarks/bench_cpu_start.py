@@ -2,6 +2,7 @@
 
     python scripts/benchmarks/bench_cpu_start.py phases                 # one process, warm or cold cache
     python scripts/benchmarks/bench_cpu_start.py flags --out flags.json # one fresh process per XLA_FLAGS
+    python scripts/benchmarks/bench_cpu_start.py cache --out cache.json # the persistent cache, process to process
 
 phases: times each step of rollout.Experiment.compile separately (imports, Experiment(),
 tracing/lowering init, compiling it, tracing/lowering the chunk program, compiling it, one
@@ -9,6 +10,9 @@ chunk) at 8 envs, with the persistent cache as configured (NETAIF_JAX_CACHE=off:
 flags: for each XLA_FLAGS variant, a fresh process with the cache off compiles and times the
 chunk program (40 iterations) at 16 and 128 envs; the final mean error is printed so a
 variant that changes numerics shows it.
+cache: `netaif run --envs 3072 --iterations 100` (the default run at 3,072 envs, 100 iterations)
+three times in fresh processes: with the cache off, then twice with one new cache folder. The
+compile seconds each summary.json records show what the cache saves a second process.
 """
 
 from __future__ import annotations
@@ -89,9 +93,28 @@ def flags_child(envs_list=(16, 128), iterations: int = 40) -> dict:
     return out
 
 
+def cache(envs: int = 3072, iterations: int = 100) -> dict:
+    import tempfile
+    folder = tempfile.mkdtemp(prefix="netaif_cache_bench_")
+    rows = []
+    for label, cache_dir in (("cache off", "off"), ("first process, empty cache", os.path.join(folder, "xla")),
+                             ("second process, same cache", os.path.join(folder, "xla"))):
+        out = os.path.join(folder, f"run{len(rows)}")
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "experiments.cli", "run", "--envs", str(envs), "--iterations",
+                        str(iterations), "--quiet", "--out", out], cwd=ROOT, check=True,
+                       env={**os.environ, "NETAIF_JAX_CACHE": cache_dir}, capture_output=True)
+        with open(os.path.join(out, "summary.json")) as f:
+            summary = json.load(f)
+        rows.append({"process": label, "compile_s": round(summary["compile_s"], 2),
+                     "wall_s": round(summary["wall_s"], 2), "process_s": round(time.perf_counter() - start, 1)})
+        print(json.dumps(rows[-1]), flush=True)
+    return {"envs": envs, "iterations": iterations, "rows": rows}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("phases", "flags", "_flags_child"))
+    parser.add_argument("what", choices=("phases", "flags", "cache", "_flags_child"))
     parser.add_argument("--timeout-s", type=float, default=600)
     parser.add_argument("--out", default=None)
     args = parser.parse_args(argv)
@@ -99,6 +122,8 @@ def main(argv=None) -> int:
         result = phases()
         for name, seconds in result.items():
             print(f"{name:>15}: {seconds:6.1f} s")
+    elif args.what == "cache":
+        result = cache()
     elif args.what == "_flags_child":
         print("FLAGS_ROW " + json.dumps(flags_child()), flush=True)
         return 0
