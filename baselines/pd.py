@@ -34,10 +34,16 @@ def init_state(key=None) -> control_laws.LawState:
 
 
 def make_policy(env, pd: PDConfig, law: ControlLawConfig):
-    """Returns `policy(model, env_state, law_state) -> (action [7], law_state)` for one env."""
+    """Returns `policy(model, env_state, law_state) -> (action [7], law_state)` for one env.
+
+    Its arm commands are bounded by the env's arm limit (1 by default; more under
+    env.arm_speed_limit_rad_s, the robot's own speed limit), the gripper's by 1: below the
+    limit the command, and so the loop gain, is the same whatever the limit."""
+    limit = jnp.asarray([env.config.arm_action_limit] * 6 + [1.0], jnp.float32)
+
     def policy(model, env_state, law_state):
         error, law_state = control_laws.error(env, model, env_state, law_state, law)
         qvel = env_state.pipeline_state.qvel[env.index["arm_qvel"]]
         damping = jnp.concatenate([qvel, jnp.zeros(1)])
-        return jnp.clip(pd.kp * error - pd.kd * damping, -1.0, 1.0), law_state
+        return jnp.clip(pd.kp * error - pd.kd * damping, -limit, limit), law_state
     return policy

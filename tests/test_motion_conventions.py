@@ -102,3 +102,27 @@ def test_the_arm_speed_limit_raises_the_cap_without_changing_the_gain():
     after = env.step(state, jnp.asarray([10.0, 0, 0, 0, 0, 0, 0]))
     arm0 = env.index["arm_actuators"][0]
     assert float(after.pipeline_state.ctrl[arm0] - state.pipeline_state.ctrl[arm0]) == pytest.approx(0.031, rel=1e-5)
+
+
+def test_pd_deploys_under_the_arm_speed_limit_with_the_same_unsaturated_commands():
+    """PD bounds its arm commands by the env's arm limit (issue 47: PD deploys under the robot's
+    speed limit): by default at 1, under arm_speed_limit_rad_s=3.1 at 6.2; a command below 1 is
+    the same either way (the loop gain does not change), and the gripper stays bounded by 1."""
+    import envs
+    from baselines import pd
+    from netaif_jax.config import ControlLawConfig
+    actions = {}
+    for limit in (0.0, 3.1):
+        env = envs.make("valve", ValveConfig(shape="square", backend="mujoco", arm_speed_limit_rad_s=limit))
+        state = env.reset(jax.random.PRNGKey(0))
+        for kp in (1e-3, 1e4):                      # unsaturated, and far past any limit
+            policy = pd.make_policy(env, pd.PDConfig(kp=kp), ControlLawConfig())
+            action, _ = policy(env.sys, state, pd.init_state())
+            actions[limit, kp] = np.asarray(action)
+    np.testing.assert_array_equal(actions[0.0, 1e-3], actions[3.1, 1e-3])
+    assert np.abs(actions[0.0, 1e-3]).max() < 1.0
+    assert np.abs(actions[0.0, 1e4][:6]).max() == pytest.approx(1.0)
+    limit = ValveConfig(arm_speed_limit_rad_s=3.1).arm_action_limit
+    assert limit == pytest.approx(6.2)
+    assert np.abs(actions[3.1, 1e4][:6]).max() == pytest.approx(limit)
+    assert np.abs(actions[3.1, 1e4][6]) <= 1.0

@@ -231,8 +231,9 @@ class MujocoPhysics:
         qvel = jnp.zeros(m.nv, jnp.float32)
         state = jnp.concatenate([jnp.zeros(1), qpos, qvel, jnp.zeros(m.na)]).astype(jnp.float32)
         control = self._control(ctrl, mocap_pos, mocap_quat)
-        sensors = jax.ffi.ffi_call(self._sensors_target, jax.ShapeDtypeStruct((m.nsensordata,), jnp.float32),
-                                   vmap_method="broadcast_all")(*self._fields(model), state, control)
+        sensors = self._host_call(self._sensors_target, self._host_sensors,
+                                  jax.ShapeDtypeStruct((m.nsensordata,), jnp.float32),
+                                  *self._fields(model), state, control)
         return NativeData(qpos=qpos.astype(jnp.float32), qvel=qvel, ctrl=ctrl, mocap_pos=mocap_pos,
                           mocap_quat=mocap_quat, state_hi=state, state_lo=jnp.zeros_like(state),
                           warmstart=jnp.zeros(m.nv, jnp.float32), sensordata=sensors)
@@ -242,12 +243,20 @@ class MujocoPhysics:
         nstate = self.stepper.nstate
         shapes = (jax.ShapeDtypeStruct((nstate,), jnp.float32), jax.ShapeDtypeStruct((nstate,), jnp.float32),
                   jax.ShapeDtypeStruct((m.nv,), jnp.float32), jax.ShapeDtypeStruct((m.nsensordata,), jnp.float32))
-        hi, lo, warmstart, sensors = jax.ffi.ffi_call(self._step_target, shapes, vmap_method="broadcast_all")(
-            *self._fields(model), data.state_hi, data.state_lo, data.warmstart,
-            self._control(data.ctrl, data.mocap_pos, data.mocap_quat))
+        hi, lo, warmstart, sensors = self._host_call(
+            self._step_target, self._host_step, shapes, *self._fields(model), data.state_hi, data.state_lo,
+            data.warmstart, self._control(data.ctrl, data.mocap_pos, data.mocap_quat))
         state = hi + lo
         return data.replace(qpos=state[self._qpos], qvel=state[self._qvel], state_hi=hi, state_lo=lo,
                             warmstart=warmstart, sensordata=sensors)
+
+    @staticmethod
+    def _host_call(target: str, host_fn, shapes, *args):
+        """The host function on the batch: the named FFI target on a CPU program (cacheable), a
+        pure_callback where the program runs on an accelerator (the targets are CPU-only)."""
+        if jax.default_backend() == "cpu":
+            return jax.ffi.ffi_call(target, shapes, vmap_method="broadcast_all")(*args)
+        return jax.pure_callback(host_fn, shapes, *args, vmap_method="broadcast_all")
 
     @staticmethod
     def _control(ctrl, mocap_pos, mocap_quat):
