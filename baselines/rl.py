@@ -45,7 +45,7 @@ def training_plan(method: Method, hyper: Dict) -> Dict:
 def train(method: Method, env, seed: int, overrides: Dict, progress: Callable | None = None
           ) -> Tuple[Callable, object, Dict, float]:
     """Trains `method` (a baselines.methods.Method) on `env` with brax's own trainer, in one
-    call that keeps nothing (scripts/bench.py and scripts/train_baselines.py time it; runs
+    call that keeps nothing (scripts/bench.py and scripts/experiment2/train_baselines.py time it; runs
     that must outlive a process train through baselines/resumable.py). Returns (make_policy,
     params, hyperparameters, wall_s).
 

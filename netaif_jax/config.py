@@ -288,7 +288,7 @@ class InitConfig(_Config):
     adaptive_floor: float = 0.03
     # The stored networks the assignment may pick from (indices into the trained run's envs;
     # empty: all of them). A validation step that picked networks names them here
-    # (scripts/experiment3_select.py), so the run's config says which networks it deployed.
+    # (scripts/experiment3/select_networks.py), so the run's config says which networks it deployed.
     networks: Tuple[int, ...] = ()
     # A trained start takes the control law chosen for the filter it runs with, so a user who
     # sets a Table 6 row's filter gets that row's law without knowing the option: under

@@ -48,7 +48,7 @@ def add_commands(sub) -> None:
                    help="the trained protocol's modes to run: frozen, adaptive, online (default frozen adaptive)")
     p.add_argument("--trained-networks", dest="trained_networks", type=int, nargs="*", default=[], metavar="I",
                    help="the stored networks the trained protocol deploys from (init.networks; e.g. the "
-                        "choice of scripts/experiment3_select.py) (default: every stored network, by init.assignment)")
+                        "choice of scripts/experiment3/select_networks.py) (default: every stored network, by init.assignment)")
     p.add_argument("--seeds", type=int, default=0,
                    help="Fig. 6 / Tables 1-4 envs per shape and cell (overrides the preset; Tables 5-6 draw "
                         "bisection_block to bisection_cap per shape and point, sequentially)")

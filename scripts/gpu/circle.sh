@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Issue 33's circle on one GPU machine, in one device call (~8 minutes on an H100/H200):
-#   1. with CIRCLE_CHECK=1, scripts/circle_check.py with the capsule circle on MJX on the GPU;
+#   1. with CIRCLE_CHECK=1, scripts/experiment3/circle_check.py with the capsule circle on MJX on the GPU;
 #   2. the Table 4 grid (default, A, B, C at 0.75; SEEDS per shape and case; evaluation seeds
 #      0+; library defaults plus the variant's overrides) on MJX on the GPU, for each variant;
 #   3. the same grid on native MuJoCo on the host's other CPU cores, at the same time.
@@ -32,7 +32,7 @@ sets_of() {   # LABEL=A;B -> --set A --set B
 # Native on NATIVE_CORES (the GPU job keeps 0-1 for its host work), one variant after another.
 (
   for v in $VARIANTS; do
-    JAX_PLATFORMS=cpu taskset -c "$NATIVE_CORES" timeout "$LIMIT_S" python3 scripts/reliability.py \
+    JAX_PLATFORMS=cpu taskset -c "$NATIVE_CORES" timeout "$LIMIT_S" python3 scripts/experiment1/reliability.py \
       --label "native_${v%%=*}" --backend mujoco $(sets_of "$v") --stage "$GRID" \
       --out "$OUT/table4" > "$OUT/native_${v%%=*}.log" 2>&1
   done
@@ -40,11 +40,11 @@ sets_of() {   # LABEL=A;B -> --set A --set B
 native=$!
 
 if [ -n "${CIRCLE_CHECK:-}" ]; then   # the held-circle check on the GPU too (~2 min; the CPU's is the same code)
-  timeout 150 python3 scripts/circle_check.py --backends mjx --set scene.circle_geom=capsule \
+  timeout 150 python3 scripts/experiment3/circle_check.py --backends mjx --set scene.circle_geom=capsule \
     --out "$OUT/circle_capsule.json" > "$OUT/circle_capsule.txt" 2>&1
 fi
 for v in $VARIANTS; do
-  taskset -c 0-1 timeout "$LIMIT_S" python3 scripts/reliability.py --label "mjx_${v%%=*}" --backend mjx \
+  taskset -c 0-1 timeout "$LIMIT_S" python3 scripts/experiment1/reliability.py --label "mjx_${v%%=*}" --backend mjx \
     $(sets_of "$v") --stage "$GRID" --out "$OUT/table4" > "$OUT/mjx_${v%%=*}.log" 2>&1
 done
 wait "$native"

@@ -22,7 +22,7 @@ case "${1:-}" in
       IFS=: read -r label preset n l <<< "$v"
       set_args=(--set "env.scene.physics_preset=$preset")
       [ "$preset" = custom ] && set_args+=(--set "env.scene.solver_iterations=$n" --set "env.scene.ls_iterations=$l")
-      timeout "${PICK_TIMEOUT_S:-120}" python3 scripts/reliability.py --label "$label" --first-seed 100000 \
+      timeout "${PICK_TIMEOUT_S:-120}" python3 scripts/experiment1/reliability.py --label "$label" --first-seed 100000 \
         --stage "pick=default,C:0.75:${PICK_SEEDS:-512}" "${set_args[@]}" --out "$OUT/pick" > "$OUT/pick_$label.log" 2>&1
       grep -v "it/s" "$OUT/pick_$label.log" | grep "^| $label\|wall" | cut -c1-150
     done ;;
@@ -55,7 +55,7 @@ PY
       --time-budget-s "${BUDGET_S:-500}" --out "$OUT/bench.json" \
       --markdown "$OUT/bench.md" --plots "$OUT" | grep -v Warn | tail -8 ;;
   table4)
-    python3 scripts/reliability.py --label "${LABEL:-defaults}" --stage "table4=default,A:0.75,B:0.75,C:0.75:1024" \
+    python3 scripts/experiment1/reliability.py --label "${LABEL:-defaults}" --stage "table4=default,A:0.75,B:0.75,C:0.75:1024" \
       ${SET:+--set "$SET"} --out "$OUT/table4" > "$OUT/table4_${LABEL:-defaults}.log" 2>&1
     grep -v "it/s" "$OUT/table4_${LABEL:-defaults}.log" | tail -16 ;;
   *) echo "usage: bash scripts/gpu/physics.sh pick|choose|levers|bench|table4" >&2; exit 2 ;;

@@ -13,9 +13,9 @@ timeout "${SWEEP_S:-240}" python3 -m experiments.cli sweep sweeps/spaces/reliabi
 cp runs/rel_sweep/ranking.csv runs/rel_sweep/best_config.json runs/rel_sweep/results.parquet "$OUT/" 2>/dev/null
 grep -v "trial/s" "$OUT/sweep.log" | tail -3 | cut -c1-400
 table4="table4=default,A:0.75,B:0.75,C:0.75:1024"
-timeout "${EVAL_S:-200}" python3 scripts/reliability.py --config runs/rel_sweep/best_config.json --label sweep_reliability \
+timeout "${EVAL_S:-200}" python3 scripts/experiment1/reliability.py --config runs/rel_sweep/best_config.json --label sweep_reliability \
   --stage "$table4" --out "$OUT/rel" > "$OUT/rel.log" 2>&1
 grep -v "it/s" "$OUT/rel.log" | tail -15
-timeout "${BEFORE_S:-170}" python3 scripts/reliability.py --config docs/sweep_best_config.json --label sweep_median_2026_12_13 \
+timeout "${BEFORE_S:-170}" python3 scripts/experiment1/reliability.py --config docs/sweep_best_config.json --label sweep_median_2026_12_13 \
   --stage "$table4" --out "$OUT/rel" >> "$OUT/rel.log" 2>&1
 grep -v "it/s" "$OUT/rel.log" | tail -15

@@ -1,7 +1,7 @@
 # Issue 24's second reliability search (native backend, tuning seeds 100000+), after the first
 # round's defaults (essential_growth 0.02, floor 0.003) lost 1.4-2.7% of grasps at 90 deg targets
 # and stalled 7% of circles at case C 0.9 on the evaluation seeds. Traces of 90 deg runs on
-# tuning seeds (scripts/trace_netaif.py) showed why: the interval test's relative bound asks a
+# tuning seeds (scripts/experiment1/trace_netaif.py) showed why: the interval test's relative bound asks a
 # 1.2 rad wrist error for 0.06 of progress per 20 iterations, 63% of full speed, so working
 # configurations are redrawn through the whole turn, and each redraw may turn the wrist the
 # wrong way while the grip trails. The new option essential_shrink_max caps that demand.

@@ -1,7 +1,7 @@
 # Issue 31's screen: the noise-aware essential test (network.essential_smoothing,
 # network.essential_noise_margin) on the undisturbed Table 4 grid and the paper's ten
 # disturbance rows at once, on tuning seeds 100000+. The rule that reads the results is in
-# docs/robustness/README.md (scripts/robustness_choose.py applies it).
+# docs/robustness/README.md (scripts/experiment3/robustness_choose.py applies it).
 #   netaif sweep sweeps/spaces/robustness_native.yaml --strategy grid --batch-trials 36 --out runs/robust-screen
 base:
   env.shape: mixed

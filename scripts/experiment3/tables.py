@@ -1,6 +1,6 @@
 """Experiment 3's tables from reliability.py stage files: Tables 5-6 rows per protocol, pooled over shapes.
 
-    python scripts/experiment3_table.py runs/t37/eval --out docs/robustness/experiment3/tables.md
+    python scripts/experiment3/tables.py runs/t37/eval --out docs/robustness/experiment3/tables.md
 
 For every stage file (LABEL__STAGE.json) and row: envs, the paper's accuracy (100 (1 - mean
 |error| / 45°)) with a 95% interval (normal approximation on the pooled mean error), the
@@ -16,7 +16,7 @@ import math
 import os
 import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 PAPER = {"location_circle": 0.05, "orientation_circle": 20, "location_walk": 0.2, "orientation_walk": 20,
          "location_noise_A": 0.005, "location_noise_B": 0.01, "location_noise_C": 0.1,

@@ -1,6 +1,6 @@
 """A plant change mid-episode after convergence, per protocol (Experiment 3's adaptation test).
 
-    python scripts/plant_change.py --init-from runs/t37/train_100000 --modes frozen adaptive online \
+    python scripts/experiment3/plant_change.py --init-from runs/t37/train_100000 --modes frozen adaptive online \
         --change case=B:0.75 --change case=C:0.9 --change target=80cw --envs 384 --seed 0 --out DIR
 
 Each protocol (a trained start in each mode, and `--online` from random weights) runs the same
@@ -18,7 +18,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 from netaif_jax import runtime  # noqa: E402
 

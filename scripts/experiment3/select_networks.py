@@ -1,6 +1,6 @@
 """Pick the trained network each handle shape deploys, by validation under a disturbance.
 
-    python scripts/experiment3_select.py --trained docs/robustness/experiment3/trained_seed100000 \
+    python scripts/experiment3/select_networks.py --trained docs/robustness/experiment3/trained_seed100000 \
         --set env.disturbance.location_walk_speed_m_s=0.1 --first-seed 300000 --top 16 --episodes 16 \
         --out docs/robustness/experiment3/select
 
@@ -28,7 +28,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 
 def main() -> int:

@@ -1,6 +1,6 @@
 """Evaluate a trained `netaif baseline` run folder again, on another protocol, through the shared harness.
 
-    python scripts/evaluate_run.py docs/baselines/sac_turn_mixed_A075_h100 --case default \
+    python scripts/experiment2/evaluate_run.py docs/baselines/sac_turn_mixed_A075_h100 --case default \
         --iterations 2000 --envs 48 --out docs/baselines/sac_turn_mixed_A075_h100/eval_default_2000.json
 
 The policy is restored with baselines.models.load_policy and rolled out by
@@ -16,7 +16,7 @@ import json
 import os
 import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 from netaif_jax import runtime  # noqa: E402
 

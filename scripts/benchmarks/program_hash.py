@@ -1,7 +1,7 @@
 """The sha256 of the online NetAIF chunk program's lowered StableHLO (source locations stripped).
 
-    python scripts/program_hash.py                       # this tree
-    (cd OLD_CHECKOUT && PYTHONPATH=. python /path/to/scripts/program_hash.py)
+    python scripts/benchmarks/program_hash.py                       # this tree
+    (cd OLD_CHECKOUT && PYTHONPATH=. python /path/to/scripts/benchmarks/program_hash.py)
 
 Two trees that print the same hash compile the same program for the default run: the same
 numbers and the same speed, without a timing run (what a refactor of the core must keep).

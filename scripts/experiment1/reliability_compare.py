@@ -1,11 +1,11 @@
 """Reliability stage files side by side: converged share with its 95% interval, mean error and
 failure classes per cell and shape, one column group per file (e.g. before and after a change).
 
-    python scripts/reliability_compare.py docs/backends/cpu/native__table4.json \
+    python scripts/experiment1/reliability_compare.py docs/backends/cpu/native__table4.json \
         docs/reliability/native_eval/defaults__table4.json --names "before (growth 0.3, floor 0.01)" after \
         --out docs/reliability/table4_before_after.md
 
-Files are scripts/reliability.py stage files (LABEL__STAGE.json); cells are matched on case,
+Files are scripts/experiment1/reliability.py stage files (LABEL__STAGE.json); cells are matched on case,
 deviation, target, direction and shape. The interval is Wilson's (netaif_jax.metrics.converged_interval).
 """
 
@@ -16,7 +16,7 @@ import json
 import os
 import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 CLASSES = ("grasp_lost", "spun", "stalled", "still_converging", "nan")
 

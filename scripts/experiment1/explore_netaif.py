@@ -1,6 +1,6 @@
 """Runs a list of NetAIF option variants on the same batch and prints one comparison table.
 
-    python scripts/explore_netaif.py --envs 1024 --iterations 2000 --variants variants.json --out DIR
+    python scripts/experiment1/explore_netaif.py --envs 1024 --iterations 2000 --variants variants.json --out DIR
 
 Each variant is a dict of RunConfig overrides (dotted keys). One compile per variant; the
 results (per-shape error, accuracy, converged fraction) go to DIR/explore.json.
@@ -14,7 +14,7 @@ import os
 import sys
 import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 from netaif_jax import runtime  # noqa: E402
 

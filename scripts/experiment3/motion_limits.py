@@ -20,7 +20,7 @@ pose's inverse kinematics (damped least squares inside the joint ranges, as scen
 does) and reports the largest offset and tilt the arm reaches in every direction (grip within
 1 mm and 1 deg of the handle's grasp pose).
 
-    python scripts/motion_limits.py [--out docs/robustness/motion_limits.json]
+    python scripts/experiment3/motion_limits.py [--out docs/robustness/motion_limits.json]
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 PAPER_LEVELS = {"location_circle_m": 0.05, "orientation_circle_deg": 20.0, "location_walk_m_s": 0.2,
                 "orientation_walk_deg_s": 20.0}

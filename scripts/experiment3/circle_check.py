@@ -1,6 +1,6 @@
 """Which backend gets the grasped circle right? A physical check, both backends, one process.
 
-    python scripts/circle_check.py [--out docs/backends/circle_check.json] [--set scene.circle_geom=capsule ...]
+    python scripts/experiment3/circle_check.py [--out docs/backends/circle_check.json] [--set scene.circle_geom=capsule ...]
 
 A grasped circular handle is turned slowly by the wrist alone (45 deg in 4.5 s, then held
 for 2 s), at a range of pad/handle friction coefficients mu. Rigid-body friction says how
@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 FRICTIONS = (1.0, 0.5, 0.25, 0.15, 0.1, 0.08, 0.06, 0.04)
 TURN_STEPS, HOLD_STEPS = 450, 200

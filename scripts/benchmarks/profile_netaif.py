@@ -1,6 +1,6 @@
 """One JAX-profiler pass over the NetAIF loop as `netaif run` drives it, summarized as JSON.
 
-    python scripts/profile_netaif.py --envs 4096 --chunks 3 --out docs/profile_h100.json
+    python scripts/benchmarks/profile_netaif.py --envs 4096 --chunks 3 --out docs/profile_h100.json
 
 Compiles the run's programs (rollout.Experiment.compile), runs one chunk to warm up, then
 traces `--chunks` chunks twice under jax.profiler (Perfetto trace): once with the host copies
@@ -29,7 +29,7 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 from netaif_jax import runtime  # noqa: E402
 

@@ -1,6 +1,6 @@
 """Train a brax baseline for as many env steps as fit a wall-clock budget, then evaluate it.
 
-    python scripts/train_baselines.py ppo --budget-s 300 --epoch-steps 2000000 -- \
+    python scripts/experiment2/train_baselines.py ppo --budget-s 300 --epoch-steps 2000000 -- \
         --shape mixed --case A --deviation 0.75 --envs 4096 --eval-envs 3072 --out runs/ppo
 
 First one brax epoch of `--epoch-steps` is trained alone (it compiles the training program

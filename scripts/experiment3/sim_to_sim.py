@@ -1,6 +1,6 @@
 """Experiment 3 without JAX: exported controller files under each Table 5-6 row, on native MuJoCo.
 
-    python scripts/experiment3_sim_to_sim.py --trained runs/t37/train_100000 --episodes 32 \
+    python scripts/experiment3/sim_to_sim.py --trained runs/t37/train_100000 --episodes 32 \
         --out docs/robustness/experiment3/sim_to_sim
 
 One controller file per handle shape is exported from the trained run (`netaif export
@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 PAPER_ROWS = ("location_circle=0.05,orientation_circle=20,location_walk=0.2,orientation_walk=20,"
               "location_noise_A=0.005,location_noise_B=0.01,location_noise_C=0.1,orientation_noise_A=2,"
@@ -56,7 +56,7 @@ def main() -> int:
     parser.add_argument("--tag", default="", help="a name for this law in the file names")
     parser.add_argument("--networks", default="", metavar="I,J,K",
                         help="init.networks: the stored networks to pick from (e.g. a validation's choice, "
-                             "scripts/experiment3_select.py); default all")
+                             "scripts/experiment3/select_networks.py); default all")
     parser.add_argument("--episodes", type=int, default=32, help="per shape and row")
     parser.add_argument("--iterations", type=int, default=2000)
     parser.add_argument("--first-seed", dest="first_seed", type=int, default=0)

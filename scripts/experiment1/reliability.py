@@ -1,6 +1,6 @@
 """NetAIF's reliability on the paper's grid: converged share, errors and failure classes per cell.
 
-    python scripts/reliability.py --config CONFIG.json --out DIR [--label NAME] [--method pd] \
+    python scripts/experiment1/reliability.py --config CONFIG.json --out DIR [--label NAME] [--method pd] \
         --stage table4=default,A:0.75,B:0.75,C:0.75:1024 --stage targets=default@10ccw,default@90cw:512 \
         --stage paper=location_circle=0.05,orientation_noise_C=20:32
 
@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 from netaif_jax import runtime  # noqa: E402
 

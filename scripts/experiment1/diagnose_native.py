@@ -1,6 +1,6 @@
 """Why NetAIF runs fail, on the CPU: the NumPy controller (deploy.py) on native MuJoCo, many seeds.
 
-    python scripts/diagnose_native.py --config docs/sweep_best_config.json --shape circle \
+    python scripts/experiment1/diagnose_native.py --config docs/sweep_best_config.json --shape circle \
         --seeds 1000 1064 --set network.threshold=2.0 --out runs/diag.json
 
 A research tool, ~20x faster per env on 2 cores than MJX on the CPU: each episode draws fresh
@@ -21,7 +21,7 @@ from multiprocessing import Pool
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 _WORKER = {}
 

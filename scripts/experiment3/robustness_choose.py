@@ -1,6 +1,6 @@
 """Issue 31's screening rule on a robustness sweep (docs/robustness/README.md, section 3).
 
-    python scripts/robustness_choose.py runs/robust-screen [--json OUT.json]
+    python scripts/experiment3/robustness_choose.py runs/robust-screen [--json OUT.json]
 
 Reads DIR/results.parquet (sweeps/spaces/robustness_native.yaml: the Table 4 grid and the
 paper's ten disturbance rows as cells). Per configuration: R = the rows whose accuracy (the

@@ -1,7 +1,7 @@
 """Per-iteration traces of a NetAIF batch, to see *how* a run fails: channel errors, commands,
 grip distance and redraws of every env at every iteration, and a line per lost grasp.
 
-    python scripts/trace_netaif.py --shape triangle --envs 256 --seed 100000 --out runs/trace.npz \
+    python scripts/experiment1/trace_netaif.py --shape triangle --envs 256 --seed 100000 --out runs/trace.npz \
         [--set network.essential_growth=0.3 ...]
 
 Writes OUT (npz): error_deg [T, B], channel_error [T, B, 7] (the control law's error, the
@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", ".."))
 
 
 def main() -> int:

@@ -1,6 +1,6 @@
 """Trace a trained RL baseline: its angle error, grip distance and actions over one rollout.
 
-    python scripts/trace_policy.py docs/baselines/experiment2/ppo/seed_0 --envs 9 --iterations 2000
+    python scripts/experiment2/trace_policy.py docs/baselines/experiment2/ppo/seed_0 --envs 9 --iterations 2000
 
 Loads the run folder's policy (baselines/models.load_policy), rolls it out on the run's own
 judged env config (the evaluation's, not the training env's) and prints, at a few
