@@ -39,7 +39,7 @@ def make_policy(env, pd: PDConfig, law: ControlLawConfig):
     Its arm commands are bounded by the env's arm limit (1 by default; more under
     env.arm_speed_limit_rad_s, the robot's own speed limit), the gripper's by 1: below the
     limit the command, and so the loop gain, is the same whatever the limit."""
-    limit = jnp.asarray([env.config.arm_action_limit] * 6 + [1.0], jnp.float32)
+    limit = jnp.asarray(env.config.action_limits, jnp.float32)
 
     def policy(model, env_state, law_state):
         error, law_state = control_laws.error(env, model, env_state, law_state, law)

@@ -75,6 +75,8 @@ def deploy_check(path: str, shape: Optional[str] = None, case: Optional[str] = N
     controller = deploy.Controller.load(path, seed=seed)
     config = env_config(controller.manifest, shape, case, deviation, env_overrides)
     tolerance = tolerance_deg if tolerance_deg is not None else controller.manifest["source"]["config"]["tolerance_deg"]
+    if config.arm_speed_limit_rad_s > 0:    # the robot's speed limit, as the JAX path deploys under it
+        controller.deploy_under(config.arm_action_limit)
     env = NativeValve(config)
     runs = [run_episode(controller, env, iterations, seed + k, tolerance) for k in range(episodes)]
     final = np.array([r["final_error_deg"] for r in runs])

@@ -353,6 +353,23 @@ def resolve_init(run: "RunConfig") -> "RunConfig":
     return run.replace(**changes)
 
 
+def deployed_command_limit(run: "RunConfig") -> float:
+    """The bound network.apply puts on each motor command in `run` (NetworkParams.command_limit).
+
+    network.command_limit, except for a frozen trained start (init.path, network.redraws "off")
+    deployed under the robot's speed limit (env.arm_speed_limit_rad_s > 0) with the clip mapping:
+    then the env's arm limit (env.arm_action_limit, 6.2 at the Lite6's 3.1 rad/s). The cap exists
+    so that random redraws cannot fling the arm, and a frozen network redraws nothing; the clip
+    leaves every command below the old cap as it was, so the loop gain is the one trained. The
+    env still bounds the gripper at 1. (tanh scales every command by the limit, so it keeps its
+    own; the online learner and adaptive starts keep theirs: they redraw.)"""
+    net = run.network
+    if (run.init.path and net.redraws == "off" and net.output_mapping == "clip"
+            and run.env.arm_speed_limit_rad_s > 0):
+        return max(net.command_limit, run.env.arm_action_limit)
+    return net.command_limit
+
+
 def protocol_name(run: "RunConfig") -> str:
     """The protocol a run follows, in words a table can carry: "online" (random weights, the
     paper's Algorithm 1 from scratch) or "trained (frozen|adaptive|online)"."""

@@ -551,6 +551,16 @@ class Controller:
         manifest, tensors = read_artifact(path)
         return cls(manifest, tensors, seed)
 
+    def deploy_under(self, arm_action_limit: float) -> None:
+        """Deploy under the robot's speed limit, as a frozen trained start in JAX does
+        (netaif_jax.config.deployed_command_limit): a frozen network with the clip mapping bounds
+        its commands by the robot's arm limit (arm_speed_limit x control_dt / arm_target_delta)
+        instead of its own cap, which only kept redraws from flinging the arm. Commands below the
+        old cap are unchanged. Redrawing networks and tanh keep their cap."""
+        net = self.network
+        if net.redraws == "off" and net.output_mapping == "clip":
+            net.command_limit = np.float32(max(float(net.command_limit), float(arm_action_limit)))
+
     def reset(self, from_export: bool = False, seed: Optional[int] = None,
               finger_target_m: Optional[float] = None) -> None:
         """A new episode: trained weights, zero signals (from_export: the exported state)."""

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from netaif_jax import deploy, network
+from netaif_jax.config import deployed_command_limit
 
 UNITS = {
     "observation": "rad, rad/s, m and unit vectors in the arm base frame (field names carry units)",
@@ -130,7 +131,9 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
                      "hidden_widths": list(net.hidden_widths), "strides": list(net.strides),
                      "feedback": net.feedback, **topo.counts()},
         "options": {**network.Choices.of(net)._asdict(),
-                    **{k: getattr(net, k) for k in ("threshold", "weight_scale", "output_gain", "command_limit", "hidden_clip",
+                    # The clip the run deployed with (wider for a frozen start under the speed limit).
+                    "command_limit": deployed_command_limit(run),
+                    **{k: getattr(net, k) for k in ("threshold", "weight_scale", "output_gain", "hidden_clip",
                                                     "test_interval", "essential_interval", "essential_shrink",
                                                     "essential_floor", "essential_patience", "essential_growth",
                                                     "essential_shrink_max", "essential_smoothing",

@@ -25,8 +25,8 @@ from flax import struct
 
 import envs
 from netaif_jax import control_laws, metrics, network, topology
-from netaif_jax.config import (RunConfig, n_channels, resolve_backend, resolve_init, validate_devices,
-                               validate_topology)
+from netaif_jax.config import (RunConfig, deployed_command_limit, n_channels, resolve_backend, resolve_init,
+                               validate_devices, validate_topology)
 
 
 @struct.dataclass
@@ -128,7 +128,10 @@ class Experiment:
 
     @staticmethod
     def _make_template(run: RunConfig, topo) -> Template:
-        return Template(network=network.make_params(run.network, topo, jax.random.PRNGKey(0)),
+        params = network.make_params(run.network, topo, jax.random.PRNGKey(0))
+        # A number of the template, not of the program: the speed limit's wider clip compiles nothing new.
+        params = params.replace(command_limit=jnp.asarray(deployed_command_limit(run), jnp.float32))
+        return Template(network=params,
                         law=control_laws.LawGains.of(run.control_law),
                         window_start=jnp.asarray(metrics.progress_window_start(run.iterations), jnp.int32))
 

@@ -222,6 +222,29 @@ def test_numpy_network_honours_the_trained_protocols_redraws(pipeline, redraws):
         assert total("on") > 0 and total("essential") == 0
 
 
+def test_numpy_network_deploys_under_the_speed_limit_as_jax_does(pipeline):
+    """Controller.deploy_under: a frozen network's clip widens to the robot's arm limit in the
+    NumPy runtime exactly as deployed_command_limit widens it in JAX (issue 47), on an error large
+    enough to saturate the old cap; a redrawing network keeps its cap."""
+    experiment = pipeline["experiment"]
+    index = deploy.read_artifact(pipeline["artifact"])[0]["source"]["env_index"]
+    params, state = export.one_network(experiment, pipeline["params"], pipeline["carry"], index)
+    arm_limit = 6.2   # the Lite6's 3.1 rad/s at the default action scale and control rate
+    wide = params.replace(command_limit=jnp.asarray(arm_limit, jnp.float32))
+    choices = experiment.choices._replace(redraws="off")
+    controller = deploy.Controller.load(pipeline["artifact"])
+    controller.network.redraws = "off"
+    controller.deploy_under(arm_limit)
+    errors = np.linspace(0.0, 40.0, 60)[:, None] * np.ones((1, controller.network.n_inputs), np.float32)
+    _replay_against_jax(experiment, wide, state, choices, controller, errors.astype(np.float32))
+    commands = [controller.step_error(e) for e in errors.astype(np.float32)]
+    assert np.abs(np.asarray(commands)).max() > 1.0       # the old cap no longer binds
+    online = deploy.Controller.load(pipeline["artifact"])
+    online.network.redraws = "on"
+    online.deploy_under(arm_limit)
+    assert float(online.network.command_limit) == float(params.command_limit)
+
+
 def test_numpy_control_law_matches_jax_turn_error(pipeline):
     """deploy.TurnLaw (own forward kinematics) against control_laws.turn_error on MJX states."""
     experiment = pipeline["experiment"]

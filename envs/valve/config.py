@@ -335,6 +335,13 @@ class ValveConfig:
         return self.arm_speed_limit_rad_s * self.scene.ctrl_dt_s / self.action_scale_rad
 
     @property
+    def action_limits(self) -> tuple:
+        """The largest |action| per channel, [7]: the six arm joints' arm_action_limit, then the
+        gripper's 1. Every controller that bounds its commands (the env, the native runner, PD)
+        reads this one property, so they cannot disagree."""
+        return (self.arm_action_limit,) * 6 + (1.0,)
+
+    @property
     def target_angle_rad(self) -> float:
         """Signed goal of the hinge angle: clockwise seen from above is negative about +z."""
         import math

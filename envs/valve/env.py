@@ -212,7 +212,7 @@ class ValveEnv(Env):
         action_finite = jnp.all(jnp.isfinite(action))
         # Arm channels up to the speed limit's command, the gripper to 1 (static: the default,
         # 1 everywhere, keeps its program).
-        limit = 1.0 if cfg.arm_action_limit == 1.0 else jnp.asarray([cfg.arm_action_limit] * 6 + [1.0], jnp.float32)
+        limit = 1.0 if cfg.arm_action_limit == 1.0 else jnp.asarray(cfg.action_limits, jnp.float32)
         action = jnp.where(jnp.isfinite(action), jnp.clip(action, -limit, limit), 0.0)
 
         ctrl = data_before.ctrl

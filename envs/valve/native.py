@@ -219,7 +219,7 @@ class NativeValve:
         mj, cfg, ix, d = self._mujoco, self.config, self.index, self.data
         action = np.asarray(action, float)
         finite = np.isfinite(action)
-        limit = np.asarray([cfg.arm_action_limit] * 6 + [1.0])   # env.step_with's clip
+        limit = np.asarray(cfg.action_limits)   # env.step_with's clip
         action = np.where(finite, np.clip(action, -limit, limit), 0.0)
         if self.failed:
             self.previous_action = action
