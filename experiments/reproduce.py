@@ -27,7 +27,7 @@ import numpy as np
 
 from envs.config_util import ConfigError
 from envs.valve.config import CASES, SHAPES, ValveConfig
-from netaif_jax.config import RunConfig
+from netaif_jax.config import CASE_C_GRASP_TRUST, RunConfig, law_by_filter_applies
 from sweeps import bisection
 from experiments.protocol import (  # noqa: F401 (the protocol's names, as reproduce.X for scripts)
     SIZES, FILTER_CASES, TESTS, TEST_GRID, DISTURBANCE_FIELD, ReproduceConfig, preset, Cell, fig6_cells,
@@ -76,6 +76,11 @@ def netaif_run_config(cfg: ReproduceConfig, base: RunConfig, n_envs: int) -> Run
     changes = {f"env.disturbance.{DISTURBANCE_FIELD[g]}": max(getattr(cfg, g)) for g in DISTURBANCE_FIELD}
     changes.update({"env.shape": "mixed", "env.case": "default", "env.deviation": 0.0,
                     "env.filter.kind": "kalman+lowpass"})
+    if law_by_filter_applies(base):
+        # The batch's Kalman + low-pass is a container for each env's own filter stages, not a
+        # filter every env runs: resolving the law from it would give every env case C's law.
+        # The grid gives it per env instead (GridExperiment.init, by each env's stages).
+        changes["init.law_by_filter"] = False
     return base.replace(envs=n_envs, iterations=cfg.iterations, chunk=min(cfg.chunk, cfg.iterations),
                         trace_every=cfg.trace_every, tolerance_deg=cfg.tolerance_deg, devices=1,
                         seed=cfg.seed, **changes)
@@ -89,6 +94,10 @@ def grid_experiment_class():
     from netaif_jax import control_laws, metrics, network, rollout
 
     class GridExperiment(rollout.Experiment):
+        # Set by NetaifGrid: whether the law follows each env's filter case (law_by_filter_applies
+        # of the base config, before the batch config turned it off).
+        law_by_filter = False
+
         def grid_models(self, model_keys, shape_ids, case_ids, deviations):
             return randomization.randomize(self.env.sys, model_keys, self.env.config, shape_ids, case_ids, deviations)
 
@@ -110,10 +119,17 @@ def grid_experiment_class():
             params = self.params(param_key, template.network)
             net_state = jax.vmap(network.init_state, in_axes=(self.params_in_axes, 0, None))(
                 params, jax.random.split(net_key, n), self.choices)
+            law_gains = jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law)
+            if self.law_by_filter:   # a trained start's law follows each env's filter case
+                stages = jnp.asarray(grid["filter_stages"])
+                case_c = (stages[:, 0] > 0) & (stages[:, 1] > 0)          # Kalman and low-pass on
+                law_gains = law_gains.replace(
+                    grasp_position_trust=jnp.where(case_c, CASE_C_GRASP_TRUST[0], law_gains.grasp_position_trust),
+                    grasp_axis_trust=jnp.where(case_c, CASE_C_GRASP_TRUST[1], law_gains.grasp_axis_trust))
             carry = rollout.Carry(env_state=env_state, net_state=net_state,
                                   law_state=control_laws.init_law_state(n), last_outside=jnp.zeros(n, jnp.int32),
                                   outcome=metrics.init_outcome(n, template.window_start), model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
-                                  law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
+                                  law_gains=law_gains)
             return params, carry
 
         def strength_varies(self, carry):
@@ -140,6 +156,7 @@ class NetaifGrid:
         self.cfg = cfg
         self.run = netaif_run_config(cfg, base, batch_envs)
         self.experiment = grid_experiment_class()(self.run)
+        self.experiment.law_by_filter = law_by_filter_applies(base)
         self.batch_envs = batch_envs
         self.log = log
         self.chunk = min(self.run.chunk, self.run.iterations)

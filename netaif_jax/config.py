@@ -323,6 +323,21 @@ class InitConfig(_Config):
             fail("init.source", self.source, "must be a mapping (filled in by the run)")
 
 
+# The law a trained start takes under filter case C (Kalman + low-pass): grasp trust (position,
+# axis), chosen on tuning seeds by a rule written before its runs (docs/robustness/README.md,
+# "The case-C law's outcome").
+CASE_C_GRASP_TRUST = (1.0, 1.0)
+
+
+def law_by_filter_applies(run: "RunConfig") -> bool:
+    """Whether `run`'s law follows its filter case (init.law_by_filter): a trained start whose
+    grasp trusts were not set by hand. Under case C it then takes CASE_C_GRASP_TRUST: resolve_init
+    where the run's filter is env.filter.kind, the Tables 5-6 grid per env (its filter is data)."""
+    law = run.control_law
+    return bool(run.init.path and run.init.law_by_filter
+                and law.grasp_position_trust == 0.0 and law.grasp_axis_trust == 0.0)
+
+
 def resolve_init(run: "RunConfig") -> "RunConfig":
     """`run` with the network fields its trained start's mode decides (no-op from random weights):
     frozen -> network.redraws "off"; adaptive -> "essential" with the init.adaptive_* test (and the
@@ -332,10 +347,9 @@ def resolve_init(run: "RunConfig") -> "RunConfig":
     init = run.init
     if not init.path:
         return run
-    law = run.control_law
-    if (init.law_by_filter and run.env.filter.kind == "kalman+lowpass"
-            and law.grasp_position_trust == 0.0 and law.grasp_axis_trust == 0.0):
-        run = run.replace(**{"control_law.grasp_position_trust": 1.0, "control_law.grasp_axis_trust": 1.0})
+    if law_by_filter_applies(run) and run.env.filter.kind == "kalman+lowpass":
+        run = run.replace(**{"control_law.grasp_position_trust": CASE_C_GRASP_TRUST[0],
+                             "control_law.grasp_axis_trust": CASE_C_GRASP_TRUST[1]})
     if init.mode == "online":
         return run
     if init.mode == "frozen":

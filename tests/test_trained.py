@@ -113,6 +113,32 @@ def test_a_trained_start_takes_its_filter_s_law_unless_told_otherwise():
     assert resolve_init(once) == once
 
 
+def test_the_tables_5_6_grid_gives_each_env_its_own_filter_s_law(source):
+    """In the Tables 5-6 grid every env's filter case is data (its Kalman / low-pass stages), and
+    the batch config's Kalman + low-pass only holds them: a trained start must take case C's law
+    in the case-C envs alone, not in all (the bug before 2026-12-21 evening gave every env law C,
+    so the lead and the held grasp's observed pose did nothing). The online learner's batch config
+    is untouched (its stored stages stay valid)."""
+    import jax
+    from experiments import reproduce
+    from experiments.protocol import Cell
+    cfg = reproduce.preset("tiny", iterations=100)
+    base = reproduce.trained_base(RunConfig().replace(**{"env.backend": "mujoco"}), source["run_dir"], "frozen")
+    grid = reproduce.NetaifGrid(cfg, base, 3, log=lambda m: None)
+    assert grid.run.init.law_by_filter is False and grid.experiment.law_by_filter
+    assert grid.run.control_law.grasp_position_trust == 0.0      # not case C's law for the batch
+    rows = [(reproduce.test_cell(cfg, "location_noise_C", 0), 0), (reproduce.test_cell(cfg, "orientation_noise_A", 0), 0),
+            (Cell("fig6", "default"), 0)]
+    arrays = reproduce.grid_arrays(cfg, rows, 3, base.env.target_angle_rad)
+    _, carry = jax.jit(grid.experiment.init)(jax.random.PRNGKey(0), arrays)
+    np.testing.assert_array_equal(np.asarray(carry.law_gains.grasp_position_trust), [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(np.asarray(carry.law_gains.grasp_axis_trust), [1.0, 0.0, 0.0])
+    online = RunConfig().replace(**{"env.backend": "mujoco"})
+    assert reproduce.netaif_run_config(cfg, online, 3).init == online.init
+    hand_set = base.replace(**{"control_law.grasp_axis_trust": 0.5})   # a trust set by hand is kept everywhere
+    assert not reproduce.NetaifGrid(cfg, hand_set, 3, log=lambda m: None).experiment.law_by_filter
+
+
 def test_assignments_pick_by_index_shape_and_error():
     networks = trained.TrainedNetworks(*(np.zeros((4, 1)) for _ in range(7)),
                                        final_error_deg=np.asarray([0.3, 0.1, 0.2, 0.05]),
