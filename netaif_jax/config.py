@@ -296,6 +296,11 @@ class InitConfig(_Config):
     # written before its runs (docs/robustness/README.md, "The case-C law's outcome"); cases A
     # and B keep the default law. A trust set by hand (non-zero) is kept; False: the law as set.
     law_by_filter: bool = True
+    # The lead (control_law.lead_time_s, s) a frozen start takes under the robot's speed limit
+    # (env.arm_speed_limit_rad_s > 0) where the law sets none (0). 0.1 s, chosen by round 9's
+    # rule, written before its runs (docs/robustness/README.md, "Round 9"): it held 8 of the ten
+    # Tables 5-6 rows at 95% or PD's level (no lead 7, 0.2 s 7) and kept Table 4 at 100%. 0: none.
+    speed_limit_lead_time_s: float = 0.1
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -311,6 +316,7 @@ class InitConfig(_Config):
         check_positive_int("init.adaptive_patience", self.adaptive_patience)
         check_range("init.adaptive_shrink", self.adaptive_shrink, -1.0, 1.0)
         check_range("init.adaptive_floor", self.adaptive_floor, 0.0)
+        check_range("init.speed_limit_lead_time_s", self.speed_limit_lead_time_s, 0.0, 5.0)
         if isinstance(self.networks, list):
             object.__setattr__(self, "networks", tuple(self.networks))
         if not isinstance(self.networks, tuple) or not all(
@@ -342,8 +348,9 @@ def resolve_init(run: "RunConfig") -> "RunConfig":
     """`run` with the network fields its trained start's mode decides (no-op from random weights):
     frozen -> network.redraws "off"; adaptive -> "essential" with the init.adaptive_* test (and the
     growth bound off: one noisy iteration must never redraw a trained network); online -> as
-    configured; and, with init.law_by_filter, the law its filter's case takes (grasp trust 1, 1
-    under Kalman + low-pass). Idempotent, so a config.json it wrote resolves to itself."""
+    configured; with init.law_by_filter, the law its filter's case takes (grasp trust 1, 1
+    under Kalman + low-pass); and a frozen start under the speed limit, the lead
+    init.speed_limit_lead_time_s where the law sets none. Idempotent, so a config.json it wrote resolves to itself."""
     init = run.init
     if not init.path:
         return run
@@ -353,6 +360,9 @@ def resolve_init(run: "RunConfig") -> "RunConfig":
     if init.mode == "online":
         return run
     if init.mode == "frozen":
+        if (init.speed_limit_lead_time_s > 0 and run.env.arm_speed_limit_rad_s > 0
+                and run.control_law.lead_time_s == 0.0):
+            run = run.replace(**{"control_law.lead_time_s": init.speed_limit_lead_time_s})
         return run if run.network.redraws == "off" else run.replace(**{"network.redraws": "off"})
     changes = {"network.redraws": "essential", "network.essential_test": "channel",
                "network.essential_smoothing": init.adaptive_smoothing,

@@ -152,3 +152,24 @@ def test_a_frozen_trained_start_deploys_under_the_speed_limit_and_the_online_lea
                                                     "init.path": "trained_run"}))
     template = rollout.Experiment(run).template()
     assert float(template.network.command_limit) == pytest.approx(arm_limit)
+
+
+def test_a_frozen_start_under_the_speed_limit_takes_round_9_s_lead_unless_told_otherwise():
+    """init.speed_limit_lead_time_s (0.1 s, round 9's choice): a frozen trained start under the
+    speed limit leads the observed pose by it where the law sets no lead; a lead set by hand, no
+    speed limit, the online learner, adaptive starts and 0 keep the law as it is. Idempotent."""
+    from netaif_jax.config import RunConfig, resolve_init
+
+    def lead(speed, path="trained_run", **fields):
+        run = RunConfig().replace(**{"env.arm_speed_limit_rad_s": speed, "init.path": path, **fields})
+        return resolve_init(run).control_law.lead_time_s
+    assert lead(3.1) == pytest.approx(0.1)
+    assert lead(0.0) == 0.0
+    assert lead(3.1, path="") == 0.0
+    assert lead(3.1, **{"init.mode": "adaptive"}) == 0.0
+    assert lead(3.1, **{"control_law.lead_time_s": 0.3}) == pytest.approx(0.3)
+    assert lead(3.1, **{"init.speed_limit_lead_time_s": 0.0}) == 0.0
+    once = resolve_init(RunConfig().replace(**{"env.arm_speed_limit_rad_s": 3.1, "init.path": "trained_run"}))
+    assert resolve_init(once) == once
+    with pytest.raises(ConfigError, match="init.speed_limit_lead_time_s"):
+        RunConfig().replace(**{"init.speed_limit_lead_time_s": -1.0})
