@@ -27,7 +27,7 @@ import numpy as np
 
 from envs.config_util import ConfigError
 from envs.valve.config import CASES, SHAPES, ValveConfig
-from netaif_jax.config import CASE_C_GRASP_TRUST, RunConfig, law_by_filter_applies
+from netaif_jax.config import CASE_C_LAW, RunConfig, law_by_filter_applies
 from sweeps import bisection
 from experiments.protocol import (  # noqa: F401 (the protocol's names, as reproduce.X for scripts)
     SIZES, FILTER_CASES, TESTS, TEST_GRID, DISTURBANCE_FIELD, ReproduceConfig, preset, Cell, fig6_cells,
@@ -123,9 +123,8 @@ def grid_experiment_class():
             if self.law_by_filter:   # a trained start's law follows each env's filter case
                 stages = jnp.asarray(grid["filter_stages"])
                 case_c = (stages[:, 0] > 0) & (stages[:, 1] > 0)          # Kalman and low-pass on
-                law_gains = law_gains.replace(
-                    grasp_position_trust=jnp.where(case_c, CASE_C_GRASP_TRUST[0], law_gains.grasp_position_trust),
-                    grasp_axis_trust=jnp.where(case_c, CASE_C_GRASP_TRUST[1], law_gains.grasp_axis_trust))
+                law_gains = law_gains.replace(**{name: jnp.where(case_c, value, getattr(law_gains, name))
+                                                 for name, value in CASE_C_LAW.items()})
             carry = rollout.Carry(env_state=env_state, net_state=net_state,
                                   law_state=control_laws.init_law_state(n), last_outside=jnp.zeros(n, jnp.int32),
                                   outcome=metrics.init_outcome(n, template.window_start), model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
@@ -460,11 +459,14 @@ def trained_fingerprint(grid: "NetaifGrid") -> str:
     """What a trained method's stages depend on beyond the reproduction's hash: its whole batch
     RunConfig (init.path, mode, networks and assignment, and the network fields the mode
     resolves), the stored networks' record, and their weights' bytes (a network retrained in
-    place is evaluated again). A different --trained, --trained-modes or --trained-networks
-    thus names other stages: recomputed, never read from the old ones."""
+    place is evaluated again), and the case-C law its filter-C envs take. A different --trained,
+    --trained-modes, --trained-networks or case-C law thus names other stages: recomputed, never
+    read from the old ones."""
     from envs.config_util import non_default
-    digest = hashlib.sha256(json.dumps({"run": non_default(grid.run), "source": grid.trained.source},
-                                       sort_keys=True, default=str).encode())
+    record = {"run": non_default(grid.run), "source": grid.trained.source}
+    if grid.experiment.law_by_filter:   # the law its case-C envs get (set per env, not in grid.run)
+        record["case_c_law"] = CASE_C_LAW
+    digest = hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode())
     for name in ("w_ih", "w_hh", "w_ho", "position_ih", "position_hh", "position_ho", "uniselector_table",
                  "shape_ids", "final_error_deg"):
         digest.update(np.ascontiguousarray(getattr(grid.trained, name)).tobytes())

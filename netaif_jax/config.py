@@ -292,9 +292,10 @@ class InitConfig(_Config):
     networks: Tuple[int, ...] = ()
     # A trained start takes the control law chosen for the filter it runs with, so a user who
     # sets a Table 6 row's filter gets that row's law without knowing the option: under
-    # Kalman + low-pass (filter case C), grasp trust (1, 1), chosen on tuning seeds by a rule
-    # written before its runs (docs/robustness/README.md, "The case-C law's outcome"); cases A
-    # and B keep the default law. A trust set by hand (non-zero) is kept; False: the law as set.
+    # Kalman + low-pass (filter case C), CASE_C_LAW (grasp trust 1, 1 and angle gain 0.35), each
+    # chosen on tuning seeds by a rule written before its runs (docs/robustness/README.md); cases
+    # A and B keep the default law. A trust set by hand (non-zero) keeps the whole law as set;
+    # False: the law as set.
     law_by_filter: bool = True
     # The lead (control_law.lead_time_s, s) a frozen start takes under the robot's speed limit
     # (env.arm_speed_limit_rad_s > 0) where the law sets none (0). 0.1 s, chosen by round 9's
@@ -329,15 +330,16 @@ class InitConfig(_Config):
             fail("init.source", self.source, "must be a mapping (filled in by the run)")
 
 
-# The law a trained start takes under filter case C (Kalman + low-pass): grasp trust (position,
-# axis), chosen on tuning seeds by a rule written before its runs (docs/robustness/README.md,
-# "The case-C law's outcome").
-CASE_C_GRASP_TRUST = (1.0, 1.0)
+# The law a trained start takes under filter case C (Kalman + low-pass), as control_law fields:
+# full grasp trust (position, axis), chosen on tuning seeds by a rule written before its runs
+# (docs/robustness/README.md, "The case-C law's outcome"), and a lower angle gain, chosen by round
+# 11's rule (the same file): 0.35 held orientation noise C at 97.0% where 0.772 gave 94.8%.
+CASE_C_LAW = {"grasp_position_trust": 1.0, "grasp_axis_trust": 1.0, "angle_gain": 0.35}
 
 
 def law_by_filter_applies(run: "RunConfig") -> bool:
     """Whether `run`'s law follows its filter case (init.law_by_filter): a trained start whose
-    grasp trusts were not set by hand. Under case C it then takes CASE_C_GRASP_TRUST: resolve_init
+    grasp trusts were not set by hand. Under case C it then takes CASE_C_LAW: resolve_init
     where the run's filter is env.filter.kind, the Tables 5-6 grid per env (its filter is data)."""
     law = run.control_law
     return bool(run.init.path and run.init.law_by_filter
@@ -348,15 +350,14 @@ def resolve_init(run: "RunConfig") -> "RunConfig":
     """`run` with the network fields its trained start's mode decides (no-op from random weights):
     frozen -> network.redraws "off"; adaptive -> "essential" with the init.adaptive_* test (and the
     growth bound off: one noisy iteration must never redraw a trained network); online -> as
-    configured; with init.law_by_filter, the law its filter's case takes (grasp trust 1, 1
+    configured; with init.law_by_filter, the law its filter's case takes (CASE_C_LAW
     under Kalman + low-pass); and a frozen start under the speed limit, the lead
     init.speed_limit_lead_time_s where the law sets none. Idempotent, so a config.json it wrote resolves to itself."""
     init = run.init
     if not init.path:
         return run
     if law_by_filter_applies(run) and run.env.filter.kind == "kalman+lowpass":
-        run = run.replace(**{"control_law.grasp_position_trust": CASE_C_GRASP_TRUST[0],
-                             "control_law.grasp_axis_trust": CASE_C_GRASP_TRUST[1]})
+        run = run.replace(**{f"control_law.{name}": value for name, value in CASE_C_LAW.items()})
     if init.mode == "online":
         return run
     if init.mode == "frozen":

@@ -104,6 +104,11 @@ def test_a_trained_start_takes_its_filter_s_law_unless_told_otherwise():
         return run.control_law.grasp_position_trust, run.control_law.grasp_axis_trust
     trained_c = {"init.path": "x", "env.filter.kind": "kalman+lowpass"}
     assert law(**trained_c) == (1.0, 1.0)
+    # Round 11: case C's law also lowers the angle gain; elsewhere NetAIF's gain stays.
+    assert resolve_init(RunConfig().replace(**trained_c)).control_law.angle_gain == 0.35
+    assert resolve_init(RunConfig().replace(**{"init.path": "x"})).control_law.angle_gain == RunConfig().control_law.angle_gain
+    assert resolve_init(RunConfig().replace(**{**trained_c, "control_law.grasp_axis_trust": 0.5})
+                        ).control_law.angle_gain == RunConfig().control_law.angle_gain
     assert law(**{**trained_c, "init.mode": "adaptive"}) == (1.0, 1.0)
     assert law(**{"init.path": "x", "env.filter.kind": "kalman"}) == (0.0, 0.0)
     assert law(**{"env.filter.kind": "kalman+lowpass"}) == (0.0, 0.0)          # online learner: unchanged
@@ -133,6 +138,8 @@ def test_the_tables_5_6_grid_gives_each_env_its_own_filter_s_law(source):
     _, carry = jax.jit(grid.experiment.init)(jax.random.PRNGKey(0), arrays)
     np.testing.assert_array_equal(np.asarray(carry.law_gains.grasp_position_trust), [1.0, 0.0, 0.0])
     np.testing.assert_array_equal(np.asarray(carry.law_gains.grasp_axis_trust), [1.0, 0.0, 0.0])
+    gain = np.float32(base.control_law.angle_gain)
+    np.testing.assert_array_equal(np.asarray(carry.law_gains.angle_gain), np.asarray([0.35, gain, gain], np.float32))
     online = RunConfig().replace(**{"env.backend": "mujoco"})
     assert reproduce.netaif_run_config(cfg, online, 3).init == online.init
     hand_set = base.replace(**{"control_law.grasp_axis_trust": 0.5})   # a trust set by hand is kept everywhere
