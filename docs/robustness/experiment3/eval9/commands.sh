@@ -14,9 +14,11 @@ ROWS="location_circle=0.05,orientation_circle=20,location_walk=0.2,orientation_w
 CIRCLES="location_circle=0.05,orientation_circle=20"
 WALKS="location_walk=0.2,orientation_walk=20"
 R=scripts/experiment1/reliability.py
-python $R --label trained --first-seed 0 --stage "paper=$ROWS:256" --set init.path=$T --set "$N" --set $L --out "$O"
-python $R --label pd --method pd --first-seed 0 --stage "paper=$ROWS:256" --set $L --out "$O"
-python $R --label trained_centred --first-seed 0 --stage "circles=$CIRCLES:256" --set init.path=$T --set "$N" --set $L --set env.disturbance.circle_convention=centred --out "$O"
-python $R --label pd_centred --method pd --first-seed 0 --stage "circles=$CIRCLES:256" --set $L --set env.disturbance.circle_convention=centred --out "$O"
-python $R --label trained_persistent --first-seed 0 --stage "walks=$WALKS:256" --set init.path=$T --set "$N" --set $L --set env.disturbance.walk_persistence_s=1 --out "$O"
-python $R --label pd_persistent --method pd --first-seed 0 --stage "walks=$WALKS:256" --set $L --set env.disturbance.walk_persistence_s=1 --out "$O"
+# One stage per row (768 envs, a minute or two each), so a process killed mid-way loses one row at most.
+stages() { local rows="$1" out="" row; for row in ${rows//,/ }; do out="$out --stage ${row%%=*}=$row:256"; done; echo "$out"; }
+python $R --label trained --first-seed 0 $(stages "$ROWS") --set init.path=$T --set "$N" --set $L --out "$O"
+python $R --label pd --method pd --first-seed 0 $(stages "$ROWS") --set $L --out "$O"
+python $R --label trained_centred --first-seed 0 $(stages "$CIRCLES") --set init.path=$T --set "$N" --set $L --set env.disturbance.circle_convention=centred --out "$O"
+python $R --label pd_centred --method pd --first-seed 0 $(stages "$CIRCLES") --set $L --set env.disturbance.circle_convention=centred --out "$O"
+python $R --label trained_persistent --first-seed 0 $(stages "$WALKS") --set init.path=$T --set "$N" --set $L --set env.disturbance.walk_persistence_s=1 --out "$O"
+python $R --label pd_persistent --method pd --first-seed 0 $(stages "$WALKS") --set $L --set env.disturbance.walk_persistence_s=1 --out "$O"
