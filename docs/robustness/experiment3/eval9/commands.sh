@@ -22,3 +22,8 @@ python $R --label trained_centred --first-seed 0 $(stages "$CIRCLES") --set init
 python $R --label pd_centred --method pd --first-seed 0 $(stages "$CIRCLES") --set $L --set env.disturbance.circle_convention=centred --out "$O"
 python $R --label trained_persistent --first-seed 0 $(stages "$WALKS") --set init.path=$T --set "$N" --set $L --set env.disturbance.walk_persistence_s=1 --out "$O"
 python $R --label pd_persistent --method pd --first-seed 0 $(stages "$WALKS") --set $L --set env.disturbance.walk_persistence_s=1 --out "$O"
+# A row without per-env randomness (the circles) repeats one episode per deployed network: n is
+# one network per shape above. Here each env gets its own converged network of its shape
+# (init.assignment sample_per_shape, from all stored networks), so n counts distinct networks.
+python $R --label trained_sampled --first-seed 0 $(stages "$CIRCLES") --set init.path=$T --set init.assignment=sample_per_shape --set $L --out "$O"
+python $R --label trained_sampled_centred --first-seed 0 $(stages "$CIRCLES") --set init.path=$T --set init.assignment=sample_per_shape --set $L --set env.disturbance.circle_convention=centred --out "$O"
