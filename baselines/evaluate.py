@@ -83,7 +83,7 @@ def evaluate(env_config, policy: Callable, init_policy_state: Callable[[jax.Arra
     args = (policy_argument, [leaves[i] for i in batched_ids], jax.random.split(reset_key, n_envs),
             jax.random.split(policy_key, n_envs), experiment)
     start = time.perf_counter()
-    compiled = jax.jit(run).lower(*args).compile()
+    compiled = jax.jit(run).lower(*args).compile(compiler_options=getattr(env, "compiler_options", None))
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
     info, last_outside, outcome = jax.block_until_ready(compiled(*args))

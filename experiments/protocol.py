@@ -73,6 +73,7 @@ class ReproduceConfig:
     trace_every: int = 20
     deploy_steps: int = 2000             # Table 8: recorded native-MuJoCo episode length
     deploy_repeats: int = 5
+    video_frames: int = 40               # frames per GIF at most (the largest divisor of iterations up to it)
     seed: int = 0
     time_budget_s: float = 0.0           # 0: none; else no batch past each method's first is computed
                                          # after it (wall summed over the processes of a resumed
@@ -81,7 +82,7 @@ class ReproduceConfig:
     def __post_init__(self):
         check_choice("size", self.size, SIZES)
         for name in ("iterations", "seeds", "points_per_round", "bisection_block", "bisection_cap", "batch_envs",
-                     "chunk", "deploy_steps", "deploy_repeats"):
+                     "chunk", "deploy_steps", "deploy_repeats", "video_frames"):
             check_positive_int(name, getattr(self, name))
         if self.bisection_cap % self.bisection_block:
             fail("bisection_cap", self.bisection_cap,
@@ -153,7 +154,7 @@ def preset(size: str, **overrides) -> ReproduceConfig:
                     points_per_round=1, bisection_block=1, bisection_cap=1, batch_envs=32, chunk=20, trace_every=10, location_circle_m=(0.01, 0.1),
                     orientation_circle_deg=(2.0, 20.0), location_walk_m_s=(0.02, 0.2),
                     orientation_walk_deg_s=(2.0, 20.0), location_noise_m=(0.005, 0.05),
-                    orientation_noise_deg=(2.0, 20.0), deploy_steps=100, deploy_repeats=1)
+                    orientation_noise_deg=(2.0, 20.0), deploy_steps=100, deploy_repeats=1, video_frames=4)
     else:
         base = {}
     return ReproduceConfig(size=size, **{**base, **overrides})

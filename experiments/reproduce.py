@@ -186,11 +186,13 @@ class NetaifGrid:
         key = jax.random.PRNGKey(0)
         grid = grid_arrays(self.cfg, [(Cell("fig6", "default"), 0)], self.batch_envs, self.run.env.target_angle_rad)
         template = self.experiment.template()
+        options = getattr(self.experiment.env, "compiler_options", None)   # MJX on a CPU (envs.mjx_import)
         init_lowered = jax.jit(self.experiment.init).lower(key, grid, template)
-        init = init_lowered.compile()
+        init = init_lowered.compile(compiler_options=options)
         self._init = lambda k, g: init(k, g, template)  # noqa: E731
         params, carry = init_lowered.out_info   # shapes without tracing init again
-        self._advance = jax.jit(lambda p, c: self.experiment.advance(p, c, self.chunk)).lower(params, carry).compile()
+        self._advance = jax.jit(lambda p, c: self.experiment.advance(p, c, self.chunk)).lower(params, carry).compile(
+            compiler_options=options)
         elapsed = time.perf_counter() - start
         self.compile_s += elapsed
         self.compiles += 2
@@ -736,7 +738,7 @@ def render_videos(cfg: ReproduceConfig, base: RunConfig, out_dir: str, log, stor
                                   for p in stored[1]["gifs"].values()):
         log("videos: loaded (finished earlier)")
         return stored[1]
-    frames = max(f for f in range(1, 41) if cfg.iterations % f == 0)
+    frames = max(f for f in range(1, cfg.video_frames + 1) if cfg.iterations % f == 0)
     run = base.replace(**{"iterations": cfg.iterations, "env.case": "default", "env.deviation": 0.0,
                           "seed": cfg.seed, "tolerance_deg": cfg.tolerance_deg})
     start, cpu_start = time.perf_counter(), cpu_seconds()

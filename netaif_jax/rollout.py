@@ -262,8 +262,9 @@ class Experiment:
         """
         start = time.perf_counter()
         template = self.template()
+        options = getattr(self.env, "compiler_options", None)   # MJX on a CPU: legacy emitters (envs.mjx_import)
         init_lowered = jax.jit(self.init).lower(key, template)
-        init_compiled = init_lowered.compile()
+        init_compiled = init_lowered.compile(compiler_options=options)
         init_fn = lambda k: init_compiled(k, template)  # noqa: E731
         # Shapes only, from the lowering: the chunk program compiles without running or
         # tracing init again (a second trace was ~2 s of a warm CPU start's ~15 s).
@@ -271,10 +272,12 @@ class Experiment:
         chunk = min(self.run.chunk, self.run.iterations)
         blocks = self.blocks()
         if blocks is None:
-            advance_fn = jax.jit(lambda p, c: self.advance(p, c, chunk)).lower(params, carry).compile()
+            advance_fn = jax.jit(lambda p, c: self.advance(p, c, chunk)).lower(params, carry).compile(
+                compiler_options=options)
         else:
             advance_fn = blocks.compile(lambda p, c: self.advance(p, c, chunk), (params, carry),
-                                        in_axes=(self.params_in_axes, 0), out_axes=(0, 1))
+                                        in_axes=(self.params_in_axes, 0), out_axes=(0, 1),
+                                        compiler_options=options)
         return init_fn, advance_fn, time.perf_counter() - start
 
     def network_flops_per_iteration(self, params, carry: Carry) -> float:
@@ -453,11 +456,13 @@ class DeviceBlocks:
             out.append(jax.make_array_from_single_device_arrays(tuple(shape), self.sharding(axis), pieces))
         return treedef.unflatten(out)
 
-    def compile(self, fn: Callable, args: tuple, in_axes: tuple, out_axes) -> Callable:
+    def compile(self, fn: Callable, args: tuple, in_axes: tuple, out_axes,
+                compiler_options: Optional[dict] = None) -> Callable:
         """fn (a single-device program over one block) compiled for every local device.
 
         args: shapes (or arrays) of the whole batch; in_axes / out_axes: env axis per argument
-        / output subtree (None: replicated). Returns run(*global_args) -> global outputs, with
+        / output subtree (None: replicated); compiler_options: XLA's, for every block's program
+        (the env's `compiler_options`). Returns run(*global_args) -> global outputs, with
         `.cost_analysis()` of one block's program. The first device compiles alone, so on a
         GPU the others load it from the persistent cache (its key ignores the device there);
         on the CPU the key names the device, so the rest compile in parallel threads.
@@ -474,7 +479,7 @@ class DeviceBlocks:
             local = treedef.unflatten([
                 jax.ShapeDtypeStruct(block_shape(x, axis), x.dtype, sharding=SingleDeviceSharding(device))
                 for x, axis in zip(leaves, self.leaf_axes(in_axes, args))])
-            return jax.jit(fn).lower(*local).compile()
+            return jax.jit(fn).lower(*local).compile(compiler_options=compiler_options)
 
         first = lower(self.local[0])
         with ThreadPoolExecutor(max_workers=max(1, len(self.local) - 1)) as pool:

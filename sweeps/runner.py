@@ -119,6 +119,7 @@ class _Programs:
         # program (rollout.DeviceBlocks: bit for bit one device in exact CPU mode).
         self.blocks = self.batch.blocks()
         self._counter = counter
+        self._options = getattr(self.trial.env, "compiler_options", None)   # MJX on a CPU (envs.mjx_import)
         self._init = None
         self._advance = None
         self._jax = jax
@@ -133,7 +134,7 @@ class _Programs:
         jax = self._jax
         if self._init is None:
             fn = lambda k, t: self.trial.concat_trials(*jax.vmap(self.trial.init)(k, t))  # noqa: E731
-            self._init = self._counter.compile(jax.jit(fn), keys, templates)
+            self._init = self._counter.compile(jax.jit(fn, compiler_options=self._options), keys, templates)
         return self._shard(self._init(keys, templates))
 
     def advance(self, params, carry):
@@ -142,10 +143,10 @@ class _Programs:
             shapes = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), (params, carry))
             fn = lambda p, c: self.batch.advance(p, c, self.chunk)[0]  # noqa: E731
             if self.blocks is None:
-                self._advance = self._counter.compile(jax.jit(fn), *shapes)
+                self._advance = self._counter.compile(jax.jit(fn, compiler_options=self._options), *shapes)
             else:
                 self._advance = self._counter.compile_blocks(self.blocks, fn, shapes,
-                                                             (self.batch.params_in_axes, 0))
+                                                             (self.batch.params_in_axes, 0), self._options)
         return self._advance(params, carry)
 
 
@@ -169,10 +170,10 @@ class Evaluator:
         self.compiles += 1
         return compiled
 
-    def compile_blocks(self, blocks, fn, shapes, in_axes):
+    def compile_blocks(self, blocks, fn, shapes, in_axes, compiler_options=None):
         """One block program per device (counted once: the devices share one program)."""
         start = time.perf_counter()
-        compiled = blocks.compile(fn, shapes, in_axes=in_axes, out_axes=0)
+        compiled = blocks.compile(fn, shapes, in_axes=in_axes, out_axes=0, compiler_options=compiler_options)
         self.compile_s += time.perf_counter() - start
         self.compiles += 1
         return compiled

@@ -87,7 +87,7 @@ class Program:
             final, traj = jax.lax.scan(body, state0, actions)
             return state0, final, traj
 
-        self._run = jax.jit(run)
+        self._run = jax.jit(run, compiler_options=env.compiler_options)   # MJX on a CPU: legacy emitters
 
     def __call__(self, models, actions, seed: int = 1):
         leaves = self.treedef.flatten_up_to(models)

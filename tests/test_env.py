@@ -524,10 +524,11 @@ def test_reset_without_the_solver_steps_exactly_as_a_full_forward(turn_env, turn
     models, in_axes = turn_batch
     keys = jax.random.split(jax.random.PRNGKey(3), N_ENVS)
     actions = jnp.asarray(np.random.default_rng(3).uniform(-1, 1, (20, N_ENVS, 7)), jnp.float32)
-    step = jax.jit(jax.vmap(turn_env.step_with, in_axes=(in_axes, 0, 0)))
+    options = turn_env.compiler_options
+    step = jax.jit(jax.vmap(turn_env.step_with, in_axes=(in_axes, 0, 0)), compiler_options=options)
 
     def trajectory():  # traces reset_with now, with whatever mjx stages are in place
-        start = jax.jit(jax.vmap(turn_env.reset_with, in_axes=(in_axes, 0)))(models, keys)
+        start = jax.jit(jax.vmap(turn_env.reset_with, in_axes=(in_axes, 0)), compiler_options=options)(models, keys)
         state = start
         for action in actions:
             state = step(models, state, action)
@@ -586,7 +587,7 @@ def _held_drift_run(**overrides):
         state, drift = jax.lax.scan(body, (reset(keys), jnp.zeros(N_SHAPES)), None, length=DRIFT_STEPS)[0]
         return jnp.degrees(drift), state.metrics["grip_distance_m"]
 
-    drift, grip = jax.jit(run)(jax.random.split(jax.random.PRNGKey(1), N_SHAPES))
+    drift, grip = jax.jit(run, compiler_options=env.compiler_options)(jax.random.split(jax.random.PRNGKey(1), N_SHAPES))
     return np.asarray(drift), np.asarray(grip)
 
 

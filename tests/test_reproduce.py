@@ -125,7 +125,8 @@ def test_report_pngs_open_and_raw_results_are_complete(tiny_report):
         for shape in ("square", "triangle", "circle"):
             assert f"](rollout_{shape}.gif)" in text
             with Image.open(os.path.join(out, f"rollout_{shape}.gif")) as gif:
-                assert gif.n_frames > 10 and gif.size == (320, 240)
+                # frame 0 (the reset) and the tiny size's video_frames later ones
+                assert gif.n_frames == cfg.video_frames + 1 and gif.size == (320, 240)
     with open(os.path.join(out, "config.json")) as f:
         resolved = json.load(f)
     assert reproduce.ReproduceConfig.from_dict(resolved["reproduce"]) == cfg

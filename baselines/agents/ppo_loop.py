@@ -161,8 +161,10 @@ class Loop(EpochsAndEvaluation):
                 training_step, (state.training, state.env_state, epoch_key), (), length=self.steps_per_epoch)
             metrics = jax.tree_util.tree_map(jnp.mean, metrics)
             return state.replace(training=training, env_state=env_state, key=next_key, epoch=state.epoch + 1), metrics
-        self._epoch = jax.jit(epoch, donate_argnums=(0,))
-        self._reset = jax.jit(self.env.reset)
+        # MJX on a CPU compiles without XLA's fusion emitters (envs.mjx_import); None elsewhere.
+        options = getattr(env, "compiler_options", None)
+        self._epoch = jax.jit(epoch, donate_argnums=(0,), compiler_options=options)
+        self._reset = jax.jit(self.env.reset, compiler_options=options)
         self._running_statistics = running_statistics
         self._ppo_losses = ppo_losses
 

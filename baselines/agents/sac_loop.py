@@ -225,9 +225,11 @@ class Loop(EpochsAndEvaluation):
             metrics = jax.tree_util.tree_map(jnp.mean, metrics)
             return state.replace(training=training, env_state=env_state, buffer_state=buffer_state, key=next_key,
                                  epoch=state.epoch + 1), metrics
-        self._prefill = jax.jit(prefill, donate_argnums=(0,))
-        self._epoch = jax.jit(epoch, donate_argnums=(0,))
-        self._reset = jax.jit(self.env.reset)
+        # MJX on a CPU compiles without XLA's fusion emitters (envs.mjx_import); None elsewhere.
+        options = getattr(env, "compiler_options", None)
+        self._prefill = jax.jit(prefill, donate_argnums=(0,), compiler_options=options)
+        self._epoch = jax.jit(epoch, donate_argnums=(0,), compiler_options=options)
+        self._reset = jax.jit(self.env.reset, compiler_options=options)
         self._running_statistics = running_statistics
 
         eval_envs = int(h["num_eval_envs"])

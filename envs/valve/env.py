@@ -117,6 +117,13 @@ class ValveEnv(Env):
         return self.physics.name
 
     @property
+    def compiler_options(self):
+        """XLA options for a program that steps this env (envs.mjx_import.compiler_options):
+        on a CPU, MJX's compile without XLA's fusion emitters; None elsewhere."""
+        from envs import mjx_import
+        return mjx_import.compiler_options(self.backend)
+
+    @property
     def dt(self) -> float:
         return self.config.scene.ctrl_dt_s
 

@@ -50,8 +50,10 @@ def build_artifact(changes: dict, path: str) -> dict:
     experiment = rollout.Experiment(run)
     params = network.make_params(run.network, experiment.topology, jax.random.PRNGKey(1))
     params = params.replace(uniselector_table=params.uniselector_table[None])  # a batch of one
-    net_state = jax.vmap(network.init_state, in_axes=(experiment.params_in_axes, 0, None))(
-        params, jax.random.split(jax.random.PRNGKey(2), 1), experiment.choices)
+    # One compiled program: run op by op, init_state's vmap compiled ~70 small programs (15 s).
+    init = jax.jit(jax.vmap(lambda p, k: network.init_state(p, k, experiment.choices),
+                            in_axes=(experiment.params_in_axes, 0)))
+    net_state = init(params, jax.random.split(jax.random.PRNGKey(2), 1))
     manifest, tensors = export.controller_artifact(
         experiment, params, SimpleNamespace(net_state=net_state, shape_ids=_shape_ids(run)), 0,
         {"note": "untrained, for timing"})
