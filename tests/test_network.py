@@ -170,19 +170,22 @@ def test_padding_adds_no_connections_and_keeps_results():
     exact, pad = topology.build(config, 7, 7), topology.build(padded, 7, 7)
     assert pad.n_hidden_padded == 40 and exact.counts() == pad.counts()
     choices = network.Choices.of(config)
+    # Jitted: op by op, init_state and step compile dozens of one-op programs (~10 s on 2 cores).
+    init_state = jax.jit(network.init_state, static_argnums=2)
+    step = jax.jit(network.step, static_argnums=3)
     outs = []
     for topo in (exact, pad):
         params = network.make_params(config, topo, jax.random.PRNGKey(0))
-        state = network.init_state(params, jax.random.PRNGKey(1), choices)
+        state = init_state(params, jax.random.PRNGKey(1), choices)
         # Same real weights in both (the padded rows/columns are masked to zero).
         n = exact.n_hidden_padded
         if topo is pad:
-            ref = network.init_state(network.make_params(config, exact, jax.random.PRNGKey(0)),
-                                     jax.random.PRNGKey(1), choices)
+            ref = init_state(network.make_params(config, exact, jax.random.PRNGKey(0)),
+                             jax.random.PRNGKey(1), choices)
             state = state.replace(w_ih=state.w_ih.at[:, :n].set(ref.w_ih),
                                   w_hh=jnp.zeros((40, 40)).at[:n, :n].set(ref.w_hh),
                                   w_ho=jnp.zeros((40, 7)).at[:n].set(ref.w_ho))
-        _, out = network.step(params, state, jnp.linspace(-0.3, 0.3, 7), choices)
+        _, out = step(params, state, jnp.linspace(-0.3, 0.3, 7), choices)
         outs.append(out)
     np.testing.assert_allclose(outs[0], outs[1], rtol=1e-6, atol=1e-7)
 
@@ -193,13 +196,16 @@ def test_vmapped_and_unbatched_steps_agree_and_keys_decide_resets():
     choices = network.Choices.of(config)
     params = network.make_params(config, topo, jax.random.PRNGKey(0))
     keys = jax.random.split(jax.random.PRNGKey(3), 4)
-    states = jax.vmap(network.init_state, in_axes=(None, 0, None))(params, keys, choices)
+    # Every path jitted (op by op, the vmapped init_state alone compiled ~70 one-op programs).
+    states = jax.jit(jax.vmap(network.init_state, in_axes=(None, 0, None)), static_argnums=2)(params, keys, choices)
     errors = jnp.tile(jnp.linspace(-1.0, 1.0, 7), (4, 1))
     step = jax.jit(jax.vmap(network.step, in_axes=(None, 0, 0, None)), static_argnums=3)
     batched_states, batched_out = step(params, states, errors, choices)
+    single_init = jax.jit(network.init_state, static_argnums=2)
+    single_step = jax.jit(network.step, static_argnums=3)
     for i in range(4):
-        single = network.init_state(params, keys[i], choices)
-        single, out = network.step(params, single, errors[i], choices)
+        single = single_init(params, keys[i], choices)
+        single, out = single_step(params, single, errors[i], choices)
         np.testing.assert_allclose(out, batched_out[i], rtol=1e-5, atol=1e-6)
         np.testing.assert_array_equal(single.w_ih, batched_states.w_ih[i])
     again, _ = step(params, states, errors, choices)
