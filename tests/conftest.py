@@ -203,8 +203,10 @@ def full_run(full_env):
 # Longest files first: CI runs `pytest -n 2 --dist loadfile`, which hands whole files to the
 # two workers in collection order; starting the MJX-heavy files first keeps a long one from
 # running alone at the end (longest-processing-time-first scheduling).
-HEAVY_FILES_FIRST = ("test_env.py", "test_backends.py", "test_reproduce.py", "test_sweep_runner.py",
-                     "test_examples.py", "test_baselines.py")
+# Order from a profiled cold run (2026-12-21, `pytest --durations=0`, summed per file).
+HEAVY_FILES_FIRST = ("test_reproduce.py", "test_baselines_sac.py", "test_env.py", "test_backends.py",
+                     "test_baselines.py", "test_distributed.py", "test_trained.py", "test_deploy.py",
+                     "test_sweep_runner.py", "test_network.py", "test_examples.py")
 
 
 def pytest_collection_modifyitems(session, config, items):
