@@ -165,12 +165,16 @@ def _evaluated(path: str) -> Optional[dict]:
 
 
 def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None,
-        seeds: Optional[List[int]] = None, stop_after_s: Optional[float] = None) -> "object":
+        seeds: Optional[List[int]] = None, stop_after_s: Optional[float] = None,
+        until_env_steps: Optional[int] = None) -> "object":
     """Trains and evaluates every (label, seed) not yet evaluated; returns the runs table.
 
     only / seeds: restrict to these labels / training seeds (parallel processes on one folder).
     stop_after_s: this process ends (resumable.Stopped) after the epoch that would pass this
-    many seconds, counted from the grid's start; the same call goes on where it stopped."""
+    many seconds, counted from the grid's start; the same call goes on where it stopped.
+    until_env_steps: train and judge only the budgets (judge_at, timesteps) up to this many env
+    steps; a later call without it trains on from there as the same run (a screening round
+    stops every label at its first judgement, and only the chosen ones go on)."""
     from tqdm import tqdm
     from baselines.api import train
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
@@ -188,6 +192,13 @@ def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None,
     for label in only or []:
         if label not in spec.methods:
             fail("only", label, f"is not a label of the spec; labels: {', '.join(spec.methods)}")
+    if until_env_steps is not None:
+        check_positive_int("until_env_steps", until_env_steps)
+        for label in labels:
+            first = min(spec.methods[label].judge_at + (spec.methods[label].timesteps,))
+            if until_env_steps < first:
+                fail("until_env_steps", until_env_steps, f"must be at least label '{label}'s first budget ({first:,} "
+                     "env steps: its smallest judge_at, else its timesteps)")
     jobs = [(label, seed) for label in labels for seed in spec.training_seeds if not seeds or seed in seeds]
     bar = tqdm(jobs, desc=f"{spec.name} runs", unit="run", file=sys.stderr)
     grid_start = time.perf_counter()
@@ -196,6 +207,8 @@ def run(spec: GridSpec, out: str, only: Optional[List[str]] = None, log=None,
         bar.set_postfix_str(f"{label} seed {seed}")
         m = spec.methods[label]
         for budget in sorted(m.judge_at) + [m.timesteps]:
+            if until_env_steps is not None and budget > until_env_steps:
+                break
             done = _evaluated(path)
             if done and int(done.get("requested_timesteps") or 0) >= budget:
                 continue   # evaluated; a raised `timesteps` resumes it from its last epoch instead

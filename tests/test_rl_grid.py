@@ -82,3 +82,25 @@ def test_tables_average_training_seeds_and_a_changed_label_is_refused(tmp_path):
     grown["methods"]["ppo_a"]["timesteps"] = 2000
     with pytest.raises(ConfigError, match="another config"):
         grid._check_same_spec(grid.GridSpec.from_dict(grown), str(tmp_path))   # not shrink
+
+
+def test_until_env_steps_judges_the_first_budgets_and_trains_nothing_past_them(tmp_path):
+    """A screening call (`--until-env-steps`) stops every label at its judgement: with the judged
+    run on disk it trains nothing (a call that would train meets stop_after_s ~0 and raises
+    Stopped); without the limit the same call goes on to the final budget. A limit below a
+    label's first budget is refused, naming the field."""
+    from baselines.resumable import Stopped
+    with_judge = json.loads(json.dumps(SPEC))
+    with_judge["methods"]["ppo_a"]["judge_at"] = [2000]
+    spec = grid.GridSpec.from_dict(with_judge)
+    for seed in (0, 1):
+        path = tmp_path / "ppo_a" / f"seed_{seed}"
+        _fake_run(path, "ppo", seed, 3.0)
+        summary = json.loads((path / "summary.json").read_text())
+        (path / "summary.json").write_text(json.dumps({**summary, "requested_timesteps": 2000}))
+    frame = grid.run(spec, str(tmp_path), only=["ppo_a"], stop_after_s=1e-9, until_env_steps=2000, log=lambda _: None)
+    assert list(frame.label) == ["ppo_a", "ppo_a"]
+    with pytest.raises(Stopped):
+        grid.run(spec, str(tmp_path), only=["ppo_a"], stop_after_s=1e-9, log=lambda _: None)
+    with pytest.raises(ConfigError, match=r"'until_env_steps' = 1999.*'ppo_a's first budget \(2,000"):
+        grid.run(spec, str(tmp_path), only=["ppo_a"], until_env_steps=1999, log=lambda _: None)

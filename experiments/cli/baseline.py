@@ -97,7 +97,8 @@ def cmd_rl_grid(args) -> int:
     runtime.configure()
     from baselines.resumable import STOPPED_EXIT_CODE, Stopped
     try:
-        frame = grid.run(spec, args.out, only=args.only, seeds=args.seeds, stop_after_s=args.stop_after_s)
+        frame = grid.run(spec, args.out, only=args.only, seeds=args.seeds, stop_after_s=args.stop_after_s,
+                         until_env_steps=args.until_env_steps)
     except Stopped as stopped:
         print(f"[rl-grid] {stopped}", flush=True)
         return STOPPED_EXIT_CODE
@@ -115,4 +116,7 @@ def add_grid_commands(sub) -> None:
     p.add_argument("--stop-after-s", dest="stop_after_s", type=float, default=None,
                    help="end this process after the epoch that would pass this many seconds (exit status 75); "
                         "the same command goes on (default: no limit)")
+    p.add_argument("--until-env-steps", dest="until_env_steps", type=int, default=None, metavar="N",
+                   help="train and judge only the budgets (judge_at, timesteps) up to N env steps; the same "
+                        "command without it trains on from there (default: every budget)")
     p.set_defaults(func=cmd_rl_grid)
