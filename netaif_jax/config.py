@@ -302,6 +302,11 @@ class InitConfig(_Config):
     # rule, written before its runs (docs/robustness/README.md, "Round 9"): it held 8 of the ten
     # Tables 5-6 rows at 95% or PD's level (no lead 7, 0.2 s 7) and kept Table 4 at 100%. 0: none.
     speed_limit_lead_time_s: float = 0.1
+    # The bound on a frozen start's motor commands under the robot's speed limit (action units,
+    # as env.arm_action_limit; deployed_command_limit). 0 (the default): the arm's own limit
+    # (6.2 at the Lite6's 3.1 rad/s), so the arm may move as fast as the robot allows; a
+    # positive cap (at most the arm's limit) slows the deployed arm instead.
+    speed_limit_command_cap: float = 0.0
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -318,6 +323,7 @@ class InitConfig(_Config):
         check_range("init.adaptive_shrink", self.adaptive_shrink, -1.0, 1.0)
         check_range("init.adaptive_floor", self.adaptive_floor, 0.0)
         check_range("init.speed_limit_lead_time_s", self.speed_limit_lead_time_s, 0.0, 5.0)
+        check_range("init.speed_limit_command_cap", self.speed_limit_command_cap, 0.0, 100.0)
         if isinstance(self.networks, list):
             object.__setattr__(self, "networks", tuple(self.networks))
         if not isinstance(self.networks, tuple) or not all(
@@ -387,12 +393,22 @@ def deployed_command_limit(run: "RunConfig") -> float:
     so that random redraws cannot fling the arm, and a frozen network redraws nothing; the clip
     leaves every command below the old cap as it was, so the loop gain is the one trained. The
     env still bounds the gripper at 1. (tanh scales every command by the limit, so it keeps its
-    own; the online learner and adaptive starts keep theirs: they redraw.)"""
+    own; the online learner and adaptive starts keep theirs: they redraw.) init.speed_limit_command_cap
+    > 0 bounds that frozen start by the smaller of it and the arm's limit instead."""
     net = run.network
     if (run.init.path and net.redraws == "off" and net.output_mapping == "clip"
             and run.env.arm_speed_limit_rad_s > 0):
-        return max(net.command_limit, run.env.arm_action_limit)
+        return frozen_speed_limit_bound(net.command_limit, run.env.arm_action_limit, run.init.speed_limit_command_cap)
     return net.command_limit
+
+
+def frozen_speed_limit_bound(command_limit: float, arm_action_limit: float, cap: float = 0.0) -> float:
+    """A frozen clip-mapped network's command bound under the robot's speed limit: the arm's
+    limit (never below the network's own cap), or min(cap, arm's limit) where cap > 0. The
+    NumPy controller (deploy.Controller.deploy_under) computes the same."""
+    if cap > 0:
+        return float(min(cap, arm_action_limit))
+    return float(max(command_limit, arm_action_limit))
 
 
 def protocol_name(run: "RunConfig") -> str:

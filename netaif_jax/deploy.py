@@ -140,6 +140,7 @@ class Network:
         self.threshold, self.weight_scale = f32(o["threshold"]), f32(o["weight_scale"])
         self.output_gain, self.hidden_clip = f32(o["output_gain"]), f32(o["hidden_clip"])
         self.command_limit = f32(o.get("command_limit", 1.0))  # artifacts before the option: the env's range
+        self.speed_limit_command_cap = float(o.get("speed_limit_command_cap", 0.0))  # files before it: none
         self.test_interval, self.essential_interval = int(o["test_interval"]), int(o["essential_interval"])
         self.essential_shrink, self.essential_floor = f32(o["essential_shrink"]), f32(o["essential_floor"])
         # Added after format 1 shipped: files without it mean Ashby's immediate step (1).
@@ -556,10 +557,14 @@ class Controller:
         (netaif_jax.config.deployed_command_limit): a frozen network with the clip mapping bounds
         its commands by the robot's arm limit (arm_speed_limit x control_dt / arm_target_delta)
         instead of its own cap, which only kept redraws from flinging the arm. Commands below the
-        old cap are unchanged. Redrawing networks and tanh keep their cap."""
+        old cap are unchanged. Redrawing networks and tanh keep their cap. A file exported with
+        init.speed_limit_command_cap > 0 is bounded by min(cap, arm limit), as in JAX
+        (config.frozen_speed_limit_bound)."""
         net = self.network
         if net.redraws == "off" and net.output_mapping == "clip":
-            net.command_limit = np.float32(max(float(net.command_limit), float(arm_action_limit)))
+            cap = net.speed_limit_command_cap
+            bound = min(cap, float(arm_action_limit)) if cap > 0 else max(float(net.command_limit), float(arm_action_limit))
+            net.command_limit = np.float32(bound)
 
     def reset(self, from_export: bool = False, seed: Optional[int] = None,
               finger_target_m: Optional[float] = None) -> None:

@@ -133,6 +133,8 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
         "options": {**network.Choices.of(net)._asdict(),
                     # The clip the run deployed with (wider for a frozen start under the speed limit).
                     "command_limit": deployed_command_limit(run),
+                    # init.speed_limit_command_cap of the run (0: none), for deploy_under.
+                    "speed_limit_command_cap": float(run.init.speed_limit_command_cap),
                     **{k: getattr(net, k) for k in ("threshold", "weight_scale", "output_gain", "hidden_clip",
                                                     "test_interval", "essential_interval", "essential_shrink",
                                                     "essential_floor", "essential_patience", "essential_growth",

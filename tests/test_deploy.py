@@ -243,6 +243,24 @@ def test_numpy_network_deploys_under_the_speed_limit_as_jax_does(pipeline):
     online.network.redraws = "on"
     online.deploy_under(arm_limit)
     assert float(online.network.command_limit) == float(params.command_limit)
+    # init.speed_limit_command_cap: a frozen start bounded by min(cap, arm limit), the same in
+    # JAX's run config and in a file that records the cap.
+    from netaif_jax.config import RunConfig, deployed_command_limit
+    frozen = RunConfig().replace(**{"init.path": pipeline["artifact"], "network.redraws": "off",
+                                    "env.arm_speed_limit_rad_s": 3.1})
+    assert deployed_command_limit(frozen) == pytest.approx(frozen.env.arm_action_limit)
+    capped_run = frozen.replace(**{"init.speed_limit_command_cap": 2.5})
+    assert deployed_command_limit(capped_run) == pytest.approx(2.5)
+    assert deployed_command_limit(frozen.replace(**{"init.speed_limit_command_cap": 50.0})) == pytest.approx(
+        frozen.env.arm_action_limit)
+    capped = deploy.Controller.load(pipeline["artifact"])
+    capped.network.redraws = "off"
+    capped.network.speed_limit_command_cap = 2.5
+    capped.deploy_under(arm_limit)
+    assert float(capped.network.command_limit) == pytest.approx(2.5)
+    _replay_against_jax(experiment, params.replace(command_limit=jnp.asarray(2.5, jnp.float32)), state, choices,
+                        capped, errors.astype(np.float32))
+    assert np.abs(np.asarray([capped.step_error(e) for e in errors.astype(np.float32)])).max() == pytest.approx(2.5)
 
 
 def test_numpy_control_law_matches_jax_turn_error(pipeline):
