@@ -303,10 +303,11 @@ class InitConfig(_Config):
     # Tables 5-6 rows at 95% or PD's level (no lead 7, 0.2 s 7) and kept Table 4 at 100%. 0: none.
     speed_limit_lead_time_s: float = 0.1
     # The bound on a frozen start's motor commands under the robot's speed limit (action units,
-    # as env.arm_action_limit; deployed_command_limit). 0 (the default): the arm's own limit
-    # (6.2 at the Lite6's 3.1 rad/s), so the arm may move as fast as the robot allows; a
-    # positive cap (at most the arm's limit) slows the deployed arm instead.
-    speed_limit_command_cap: float = 0.0
+    # as env.arm_action_limit; deployed_command_limit): min(this, the arm's own limit). 3.1,
+    # half the Lite6's 6.2 (1.55 rad/s), chosen by round 12's rule, written before its runs
+    # (docs/robustness/README.md, "Round 12"): it held 9 of the twelve motion and noise rows at
+    # 95% or PD's level (the arm's limit 8, 1.5 8) and kept Table 4 at 100%. 0: the arm's limit.
+    speed_limit_command_cap: float = 3.1
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):

@@ -225,7 +225,8 @@ def test_numpy_network_honours_the_trained_protocols_redraws(pipeline, redraws):
 def test_numpy_network_deploys_under_the_speed_limit_as_jax_does(pipeline):
     """Controller.deploy_under: a frozen network's clip widens to the robot's arm limit in the
     NumPy runtime exactly as deployed_command_limit widens it in JAX (issue 47), on an error large
-    enough to saturate the old cap; a redrawing network keeps its cap."""
+    enough to saturate the old cap; a redrawing network keeps its cap; and a cap the file records
+    (init.speed_limit_command_cap, round 12) bounds both alike."""
     experiment = pipeline["experiment"]
     index = deploy.read_artifact(pipeline["artifact"])[0]["source"]["env_index"]
     params, state = export.one_network(experiment, pipeline["params"], pipeline["carry"], index)
@@ -234,6 +235,7 @@ def test_numpy_network_deploys_under_the_speed_limit_as_jax_does(pipeline):
     choices = experiment.choices._replace(redraws="off")
     controller = deploy.Controller.load(pipeline["artifact"])
     controller.network.redraws = "off"
+    controller.network.speed_limit_command_cap = 0.0   # a file that records no cap: the arm's limit
     controller.deploy_under(arm_limit)
     errors = np.linspace(0.0, 40.0, 60)[:, None] * np.ones((1, controller.network.n_inputs), np.float32)
     _replay_against_jax(experiment, wide, state, choices, controller, errors.astype(np.float32))
@@ -248,7 +250,10 @@ def test_numpy_network_deploys_under_the_speed_limit_as_jax_does(pipeline):
     from netaif_jax.config import RunConfig, deployed_command_limit
     frozen = RunConfig().replace(**{"init.path": pipeline["artifact"], "network.redraws": "off",
                                     "env.arm_speed_limit_rad_s": 3.1})
-    assert deployed_command_limit(frozen) == pytest.approx(frozen.env.arm_action_limit)
+    assert deployed_command_limit(frozen) == pytest.approx(3.1)          # round 12's default cap
+    assert deployed_command_limit(frozen.replace(**{"init.speed_limit_command_cap": 0.0})) == pytest.approx(
+        frozen.env.arm_action_limit)
+    assert deploy.read_artifact(pipeline["artifact"])[0]["options"]["speed_limit_command_cap"] == pytest.approx(3.1)
     capped_run = frozen.replace(**{"init.speed_limit_command_cap": 2.5})
     assert deployed_command_limit(capped_run) == pytest.approx(2.5)
     assert deployed_command_limit(frozen.replace(**{"init.speed_limit_command_cap": 50.0})) == pytest.approx(
