@@ -130,19 +130,23 @@ def test_pd_deploys_under_the_arm_speed_limit_with_the_same_unsaturated_commands
 
 def test_a_frozen_trained_start_deploys_under_the_speed_limit_and_the_online_learner_keeps_its_cap():
     """The trained protocol deploys under the robot's speed limit (issue 47): a frozen start with
-    the clip mapping bounds its commands by the env's arm limit (6.2 at 3.1 rad/s), where the
-    network's own cap stays for the online learner, adaptive starts (they redraw) and tanh (whose
-    limit scales every command, so widening it would change the loop gain). The run's template,
-    which the compiled program reads, carries the number."""
+    the clip mapping bounds its commands by init.speed_limit_command_cap (3.1, round 12) or, with
+    the cap at 0, by the env's arm limit (6.2 at 3.1 rad/s), where the network's own cap stays for
+    the online learner, adaptive starts (they redraw) and tanh (whose limit scales every command,
+    so widening it would change the loop gain). The run's template, which the compiled program
+    reads, carries the number."""
     from netaif_jax import rollout
     from netaif_jax.config import RunConfig, deployed_command_limit, resolve_init
     arm_limit = ValveConfig(arm_speed_limit_rad_s=3.1).arm_action_limit
 
-    def limit(speed, path="", mode="frozen", mapping="clip"):
+    def limit(speed, path="", mode="frozen", mapping="clip", cap=None):
         run = RunConfig(envs=3).replace(**{"env.arm_speed_limit_rad_s": speed, "init.path": path,
                                            "init.mode": mode, "network.output_mapping": mapping})
+        if cap is not None:
+            run = run.replace(**{"init.speed_limit_command_cap": cap})
         return deployed_command_limit(resolve_init(run))
-    assert limit(3.1, "trained_run") == pytest.approx(arm_limit)
+    assert limit(3.1, "trained_run") == pytest.approx(3.1)               # round 12's cap
+    assert limit(3.1, "trained_run", cap=0.0) == pytest.approx(arm_limit)  # no cap: the arm's limit
     assert limit(0.0, "trained_run") == 1.0           # no speed limit: the trained cap
     assert limit(3.1) == 1.0                           # the online learner keeps its cap
     assert limit(3.1, "trained_run", mode="adaptive") == 1.0
@@ -151,7 +155,7 @@ def test_a_frozen_trained_start_deploys_under_the_speed_limit_and_the_online_lea
     run = resolve_init(RunConfig(envs=3).replace(**{"env.backend": "mujoco", "env.arm_speed_limit_rad_s": 3.1,
                                                     "init.path": "trained_run"}))
     template = rollout.Experiment(run).template()
-    assert float(template.network.command_limit) == pytest.approx(arm_limit)
+    assert float(template.network.command_limit) == pytest.approx(3.1)
 
 
 def test_a_frozen_start_under_the_speed_limit_takes_round_9_s_lead_unless_told_otherwise():
