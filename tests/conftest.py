@@ -200,9 +200,12 @@ def full_run(full_env):
     return models, actions, program(models, actions)
 
 
-# Longest files first: CI runs `pytest -n 2 --dist loadfile`, which hands whole files to the
-# two workers in collection order; starting the MJX-heavy files first keeps a long one from
-# running alone at the end (longest-processing-time-first scheduling).
+# Longest files first: CI runs `pytest -n 2 --dist loadfile --no-loadscope-reorder`
+# (pyproject.toml), which hands whole files to the two workers in collection order; starting
+# the heaviest files first keeps a long one from running alone at the end (longest-processing-
+# time-first scheduling). Without --no-loadscope-reorder xdist sorts files by their number of
+# tests instead and this order has no effect (measured 2026-12-21, queue beside it: 659 s
+# with xdist's order, 585 s with this one).
 # Order from a profiled cold run (2026-12-21, `pytest --durations=0`, summed per file).
 HEAVY_FILES_FIRST = ("test_reproduce.py", "test_baselines_sac.py", "test_env.py", "test_backends.py",
                      "test_baselines.py", "test_distributed.py", "test_trained.py", "test_deploy.py",
