@@ -196,7 +196,7 @@ def _checkpoint_dir(path: str) -> str:
 
 
 def export_controller(checkpoint_path: str, out: str, step=None, env_index=None, mode: Optional[str] = None,
-                      control_law: Optional[dict] = None) -> dict:
+                      control_law: Optional[dict] = None, env: Optional[dict] = None) -> dict:
     """Exports one network of a checkpointed run as a deployment file (and its StableHLO step).
 
     checkpoint_path: a run's out folder (or its checkpoints/ folder); step: the checkpoint step
@@ -205,7 +205,10 @@ def export_controller(checkpoint_path: str, out: str, step=None, env_index=None,
     "online"; its network.redraws and essential test go into the file), default: the run's own
     redraw rule (a file that keeps learning as the run did); control_law: ControlLawConfig fields
     the file's law runs with instead of the run's (e.g. {"grasp_position_trust": 1.0}: one law
-    setting per filter case). Returns
+    setting per filter case); env: ValveConfig fields the file deploys under (e.g.
+    {"arm_speed_limit_rad_s": 3.1}), resolved with `mode` as a trained start under them is
+    (init.speed_limit_command_cap, init.speed_limit_lead_time_s) and recorded in the file's
+    source config, so `netaif deploy-check` runs its native valve under them. Returns
     what was written: {'artifact', 'bytes', 'env_index', 'final_error_deg', ...}. Load the file
     with load_controller(path) (deploy.Controller.load: NumPy only).
     """
@@ -220,12 +223,14 @@ def export_controller(checkpoint_path: str, out: str, step=None, env_index=None,
     record = checkpoint.read_record(directory, step)
     experiment = rollout.Experiment(RunConfig.from_dict(record["config"]))
     params, carry, done, record = checkpoint.restore(directory, experiment, step)
-    if mode is not None or control_law:   # the file's options (the weights are the run's)
+    if mode is not None or control_law or env:   # the file's options (the weights are the run's)
         from netaif_jax.config import resolve_init
-        deployed = experiment.run.replace(**{f"control_law.{k}": v for k, v in (control_law or {}).items()})
+        deployed = experiment.run.replace(**{f"control_law.{k}": v for k, v in (control_law or {}).items()},
+                                          **{f"env.{k}": v for k, v in (env or {}).items()})
         if mode is not None:
             deployed = resolve_init(deployed.replace(**{"init.path": os.path.abspath(directory), "init.mode": mode}))
-        experiment = rollout.Experiment(deployed, env=experiment.env)
+        # Another env config builds its env (the same scene: an env field changes no weight's shape).
+        experiment = rollout.Experiment(deployed, env=None if env else experiment.env)
     final_error = np.abs(np.asarray(carry.env_state.info["angle_error_deg"]))
     index = int(np.argmin(final_error)) if env_index is None else env_index
     if not 0 <= index < final_error.size:

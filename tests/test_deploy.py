@@ -512,3 +512,24 @@ def test_sim_to_sim_runs_a_frozen_controller_under_sensor_noise_and_valve_motion
     # The valve moved (the grip followed it: not a copy of the still episode) and was still turned.
     assert moving["per_episode_final_error_deg"] != still["per_episode_final_error_deg"]
     assert moving["accuracy_pct"] > 90.0, moving["per_episode_final_error_deg"]
+
+
+def test_export_under_the_speed_limit_carries_the_trained_start_s_cap_lead_and_env(pipeline, tmp_path, capsys):
+    """`netaif export --mode frozen --env-set arm_speed_limit_rad_s=3.1`: the file is the trained
+    start `--set env.arm_speed_limit_rad_s=3.1` runs in JAX (round 12's command cap, round 9's
+    lead), and its source config carries the limit, so deploy-check's native valve runs under it
+    (sim-to-sim of Experiment 3's rows under the robot's speed limit). A wrong field is named."""
+    path = str(tmp_path / "limited.netaif")
+    assert cli.main(["export", str(pipeline["out"]), "--mode", "frozen", "--env-set", "arm_speed_limit_rad_s=3.1",
+                     "--out", path, "--json"]) == 0
+    manifest = deploy.read_artifact(path)[0]
+    assert manifest["options"]["command_limit"] == pytest.approx(3.1)
+    assert manifest["options"]["speed_limit_command_cap"] == pytest.approx(3.1)
+    assert manifest["control_law"]["lead_time_s"] == pytest.approx(0.1)
+    assert sim_to_sim.env_config(manifest).arm_speed_limit_rad_s == pytest.approx(3.1)
+    plain = deploy.read_artifact(pipeline["artifact"])[0]
+    assert plain["control_law"]["lead_time_s"] == 0.0
+    assert sim_to_sim.env_config(plain).arm_speed_limit_rad_s == 0.0
+    capsys.readouterr()
+    assert cli.main(["export", str(pipeline["out"]), "--env-set", "arm_speed_limit_rad=3.1", "--out", path]) == 2
+    assert "'env.arm_speed_limit_rad' = 3.1 is not allowed" in capsys.readouterr().err

@@ -27,7 +27,8 @@ def _path(cfg: DisturbanceConfig, seconds: float, key: int = 0):
         return motion, (offset, tilt)
     keys = jax.random.split(jax.random.PRNGKey(key), steps)
     times = DT_S * jnp.arange(1, steps + 1, dtype=jnp.float32)
-    _, (offsets, tilts) = jax.lax.scan(body, perturbation.init_motion(cfg), (keys, times))
+    start = perturbation.init_motion(cfg, jax.random.PRNGKey(10_000 + key))
+    _, (offsets, tilts) = jax.lax.scan(body, start, (keys, times))
     return np.asarray(offsets), np.asarray(tilts)
 
 
@@ -68,9 +69,53 @@ def test_the_numpy_twin_follows_the_centred_circle():
         np.testing.assert_allclose(twin_tilt, np.asarray(tilt), atol=1e-6)
 
 
+def test_a_random_phase_gives_each_episode_its_own_start_on_the_same_circle():
+    """disturbance.circle_phase "random": each episode starts its circles at a drawn phase, so a
+    circle row's envs are distinct episodes; the circle keeps its radius, its widest deviation and
+    its start at the grasp pose, and the NumPy twin follows the JAX formula at the same phase."""
+    for convention, widest in (("through_start", 2.0), ("centred", 1.0)):
+        cfg = DisturbanceConfig(location_circle_amplitude_m=0.05, orientation_circle_amplitude_deg=20.0,
+                                circle_convention=convention, circle_phase="random")
+        paths = [_path(cfg, 10.0, key=k) for k in range(3)]
+        for offsets, tilts in paths:
+            np.testing.assert_allclose(np.linalg.norm(offsets, axis=1).max(), widest * 0.05, rtol=0.01)
+            np.testing.assert_allclose(np.degrees(np.linalg.norm(tilts, axis=1)).max(), widest * 20.0, rtol=0.01)
+            assert np.linalg.norm(offsets[0]) < 1e-3 and np.degrees(np.linalg.norm(tilts[0])) < 0.5
+        # Three draws, three paths (the zero phase gives one path for every key: the first test).
+        assert min(np.abs(a[0] - b[0]).max() for a, b in ((paths[0], paths[1]), (paths[1], paths[2]),
+                                                          (paths[0], paths[2]))) > 1e-3
+    zero, _ = _path(DisturbanceConfig(location_circle_amplitude_m=0.05), 3.0, key=0)
+    np.testing.assert_array_equal(zero, _path(DisturbanceConfig(location_circle_amplitude_m=0.05), 3.0, key=1)[0])
+    # The NumPy twin at the JAX draw's phase.
+    cfg = ValveConfig(disturbance=DisturbanceConfig(location_circle_amplitude_m=0.05, orientation_circle_amplitude_deg=20.0,
+                                                     circle_phase="random"))
+    motion = perturbation.init_motion(cfg.disturbance, jax.random.PRNGKey(3))
+    twin = native.Disturbance(cfg)
+    twin.reset(np.random.default_rng(0))
+    assert 0.0 <= twin.circle_phase_rad < 2 * np.pi
+    twin.circle_phase_rad = float(motion["circle_phase_rad"])
+    for k in range(1, 400, 37):
+        time_s = k * DT_S
+        _, offset, tilt = perturbation.step_motion(motion, jax.random.PRNGKey(k), jnp.float32(time_s), DT_S,
+                                                   cfg.disturbance)
+        twin_offset, twin_tilt = twin.motion(time_s)
+        np.testing.assert_allclose(twin_offset, np.asarray(offset), atol=1e-6)
+        np.testing.assert_allclose(twin_tilt, np.asarray(tilt), atol=1e-6)
+    # The env draws it at reset, one phase per episode key, and carries it through a step.
+    import envs
+    env = envs.make("valve", ValveConfig(shape="square", backend="mujoco", disturbance=cfg.disturbance))
+    states = [env.reset(jax.random.PRNGKey(k)) for k in (0, 1)]
+    phases = [float(s.info["motion"]["circle_phase_rad"]) for s in states]
+    assert phases[0] != phases[1] and all(0.0 <= p < 2 * np.pi for p in phases)
+    after = env.step(states[0], jnp.zeros(7))
+    assert float(after.info["motion"]["circle_phase_rad"]) == phases[0]
+
+
 def test_a_wrong_convention_is_named_before_anything_runs():
     with pytest.raises(ConfigError, match="disturbance.circle_convention"):
         DisturbanceConfig(circle_convention="spiral")
+    with pytest.raises(ConfigError, match="disturbance.circle_phase.*'zero', 'random'"):
+        DisturbanceConfig(circle_phase="sometimes")
     with pytest.raises(ConfigError, match="disturbance.walk_persistence_s"):
         DisturbanceConfig(walk_persistence_s=-1.0)
     # The default state carries nothing for the persistent walk: today's program is unchanged.

@@ -171,6 +171,7 @@ class PhysicsConfig:
 
 
 CIRCLE_CONVENTIONS = ("through_start", "centred")
+CIRCLE_PHASES = ("zero", "random")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,6 +191,11 @@ class DisturbanceConfig:
     # largest deviation is twice the amplitude), or "centred", a circle of radius amplitude about
     # the start pose (the largest deviation is the amplitude; the 2 s ramp spirals out to it).
     circle_convention: str = "through_start"
+    # circle_phase: where on its circle an episode's valve starts. "zero": the same point every
+    # episode, so a circle row without sensor noise is one deterministic episode per network and
+    # shape (its 256 envs are copies); "random": each episode draws its start phase U(0, 2 pi) at
+    # reset, so the row's envs are distinct episodes of the same motion (issue 47: a row's n).
+    circle_phase: str = "zero"
     # walk_persistence_s: 0, a fresh random direction every control step (a jitter whose net drift
     # is small), or > 0, a direction that itself turns as a random walk with this correlation time
     # (s): the valve drifts at the walk's speed, changing course over about this long.
@@ -197,9 +203,10 @@ class DisturbanceConfig:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            if f.name != "circle_convention":
+            if f.name not in ("circle_convention", "circle_phase"):
                 check_range(f"disturbance.{f.name}", getattr(self, f.name), 0.0)
         check_choice("disturbance.circle_convention", self.circle_convention, CIRCLE_CONVENTIONS)
+        check_choice("disturbance.circle_phase", self.circle_phase, CIRCLE_PHASES)
         check_range("disturbance.location_circle_amplitude_m", self.location_circle_amplitude_m, 0.0, 0.5)
         check_range("disturbance.orientation_circle_amplitude_deg", self.orientation_circle_amplitude_deg, 0.0, 60.0)
 

@@ -177,13 +177,16 @@ class ValveEnv(Env):
             magnitude = cfg.target_deg + cfg.target_spread_deg * jax.random.uniform(goal_key, (), minval=-1.0, maxval=1.0)
             sign = jnp.where(jax.random.bernoulli(sign_key), -1.0, 1.0) if cfg.target_random_direction else jnp.sign(target)
             target = sign * jnp.radians(jnp.clip(magnitude, 1.0, 179.0))
+        phase_key = None
+        if cfg.disturbance.circle_phase == "random":  # static: a zero phase draws nothing, as before
+            rng, phase_key = jax.random.split(rng)
         info = {
             "rng": rng,
             "time_s": jnp.zeros(()),
             "shape_id": self.shape_id(model),
             "target_angle_rad": target,
             "failed": jnp.zeros(()),
-            "motion": perturbation.init_motion(cfg.disturbance),
+            "motion": perturbation.init_motion(cfg.disturbance, phase_key),
             "previous_action": jnp.zeros(ACTION_SIZE),
         }
         info.update(self._measure(data, obs_key, info["target_angle_rad"]))

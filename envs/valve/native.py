@@ -56,6 +56,8 @@ class Disturbance:
         self.walk_tilt_rad = np.zeros(2)
         self.walk_location_direction = np.zeros(3)   # persistent walk only (walk_persistence_s > 0)
         self.walk_tilt_direction = np.zeros(2)
+        # perturbation.init_motion: the circles' start phase (rad), drawn only when asked for
+        self.circle_phase_rad = rng.uniform(0.0, 2.0 * np.pi) if self.cfg.circle_phase == "random" else 0.0
         self.kalman = None
 
     def motion(self, time_s: float):
@@ -77,10 +79,12 @@ class Disturbance:
         omega = 2.0 * np.pi * c.circle_frequency_hz
         ramp = min(max(time_s / RAMP_S, 0.0), 1.0)
         through = 1.0 if c.circle_convention == "through_start" else 0.0
-        circle = np.asarray([np.cos(omega * time_s) - through, np.sin(omega * time_s)])
+        phase = self.circle_phase_rad
+        cos_t, sin_t = np.cos(omega * time_s + phase), np.sin(omega * time_s + phase)
+        circle = np.asarray([cos_t - through * np.cos(phase), sin_t - through * np.sin(phase)])
         location = self.walk_location_m + np.concatenate([c.location_circle_amplitude_m * ramp * circle, [0.0]])
         tilt = self.walk_tilt_rad + c.orientation_circle_amplitude_deg * DEG * ramp * np.asarray(
-            [np.sin(omega * time_s), through - np.cos(omega * time_s)])
+            [sin_t - through * np.sin(phase), through * np.cos(phase) - cos_t])
         return location, tilt
 
     @staticmethod

@@ -34,6 +34,7 @@ class DisturbanceValues(NamedTuple):
     circle_frequency_hz: float
     circle_convention: str = "through_start"   # static, as in DisturbanceConfig
     walk_persistence_s: float = 0.0             # static
+    circle_phase: str = "zero"                  # static
 
 
 def scaled(cfg: DisturbanceConfig, gain: jax.Array) -> DisturbanceValues:
@@ -44,16 +45,22 @@ def scaled(cfg: DisturbanceConfig, gain: jax.Array) -> DisturbanceValues:
     """
     return DisturbanceValues(**{name: getattr(cfg, name) * gain[i] for i, name in enumerate(SCALED_FIELDS)},
                              circle_frequency_hz=cfg.circle_frequency_hz, circle_convention=cfg.circle_convention,
-                             walk_persistence_s=cfg.walk_persistence_s)
+                             walk_persistence_s=cfg.walk_persistence_s, circle_phase=cfg.circle_phase)
 
 
-def init_motion(cfg=None) -> dict:
+def init_motion(cfg=None, rng=None) -> dict:
     """Disturbance state of one environment: random-walk offsets (location m [3], tilt rad [2]),
-    and with a persistent walk (cfg.walk_persistence_s > 0) the walks' unit directions [3], [2]
-    (zero: the first step draws them). cfg: a DisturbanceConfig, or None for the default."""
+    with a persistent walk (cfg.walk_persistence_s > 0) the walks' unit directions [3], [2]
+    (zero: the first step draws them), and with cfg.circle_phase "random" the circles' start
+    phase (rad [], U(0, 2 pi), drawn from `rng`, which that option needs). cfg: a
+    DisturbanceConfig, or None for the default."""
     motion = {"walk_location_m": jnp.zeros(3), "walk_tilt_rad": jnp.zeros(2)}
     if cfg is not None and cfg.walk_persistence_s > 0:  # static: today's walk carries nothing more
         motion.update(walk_location_direction=jnp.zeros(3), walk_tilt_direction=jnp.zeros(2))
+    if cfg is not None and cfg.circle_phase == "random":  # static: a zero phase carries nothing
+        if rng is None:
+            raise ValueError("init_motion: disturbance.circle_phase 'random' draws the phase from rng; pass one")
+        motion["circle_phase_rad"] = jax.random.uniform(rng, (), minval=0.0, maxval=2.0 * math.pi)
     return motion
 
 
@@ -73,7 +80,8 @@ def step_motion(motion: dict, rng: jax.Array, time_s: jax.Array, dt_s: float, cf
     """Advances the valve motion by dt. Returns (new motion state, location offset m [3], tilt rad [2]).
 
     Circular motions run on a circle of radius = amplitude that passes through the start pose
-    (circle_convention "through_start") or is centred on it ("centred"); random walks move
+    (circle_convention "through_start") or is centred on it ("centred"), from phase zero or
+    from the episode's drawn phase (circle_phase "random"); random walks move
     `speed * dt` per step in a fresh random direction, or (walk_persistence_s > 0) in a
     direction that turns slowly. cfg: a DisturbanceConfig or DisturbanceValues.
     """
@@ -92,10 +100,20 @@ def step_motion(motion: dict, rng: jax.Array, time_s: jax.Array, dt_s: float, cf
     # "through_start": centre one radius away, so the start pose is on the circle; "centred":
     # centre at the start pose, so the offset is the radius itself (ramped in from zero).
     through = 1.0 if cfg.circle_convention == "through_start" else 0.0   # static
-    circle = jnp.stack([jnp.cos(omega * time_s) - through, jnp.sin(omega * time_s)])
+    if cfg.circle_phase == "random":   # static: the zero phase keeps today's program
+        # Started at phase phi: the offset a (cos(wt + phi) - t cos phi, sin(wt + phi) - t sin phi)
+        # (t = through) is zero at t = 0 through the start pose, and phi = 0 is the line below.
+        phase = motion["circle_phase_rad"]
+        new["circle_phase_rad"] = phase
+        cos0, sin0 = jnp.cos(phase), jnp.sin(phase)
+        cos_t, sin_t = jnp.cos(omega * time_s + phase), jnp.sin(omega * time_s + phase)
+        circle = jnp.stack([cos_t - through * cos0, sin_t - through * sin0])
+        cone = jnp.stack([sin_t - through * sin0, through * cos0 - cos_t])
+    else:
+        circle = jnp.stack([jnp.cos(omega * time_s) - through, jnp.sin(omega * time_s)])
+        cone = jnp.stack([jnp.sin(omega * time_s), through - jnp.cos(omega * time_s)])
     loc = walk_loc + jnp.concatenate([cfg.location_circle_amplitude_m * ramp * circle, jnp.zeros(1)])
-    tilt = walk_tilt + cfg.orientation_circle_amplitude_deg * DEG * ramp * jnp.stack(
-        [jnp.sin(omega * time_s), through - jnp.cos(omega * time_s)])
+    tilt = walk_tilt + cfg.orientation_circle_amplitude_deg * DEG * ramp * cone
     return {"walk_location_m": walk_loc, "walk_tilt_rad": walk_tilt, **new}, loc, tilt
 
 

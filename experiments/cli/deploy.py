@@ -9,7 +9,9 @@ def cmd_export(args) -> int:
     from netaif_jax.api import export_controller
     from experiments.cli.common import field_overrides
     law = field_overrides(args.law_set or [])
-    r = export_controller(args.checkpoint, args.out, args.step, args.env_index, mode=args.mode, control_law=law)
+    env = field_overrides(args.env_set or [])
+    r = export_controller(args.checkpoint, args.out, args.step, args.env_index, mode=args.mode, control_law=law,
+                          env=env)
     print(json.dumps(r, indent=2, sort_keys=True) if args.json else
           f"wrote {r['artifact']} ({r['bytes']} bytes; network {r['network']['nodes']} nodes, "
           f"{r['network']['connections']} connections) from env {r['env_index']} "
@@ -54,6 +56,10 @@ def add_commands(sub) -> None:
                              "the run's own redraw rule")
     export.add_argument("--law-set", dest="law_set", action="append", metavar="FIELD=VALUE",
                         help="a control_law field the file's law runs with (e.g. grasp_axis_trust=1)")
+    export.add_argument("--env-set", dest="env_set", action="append", metavar="FIELD=VALUE",
+                        help="an env field the file deploys under (e.g. arm_speed_limit_rad_s=3.1: with --mode "
+                             "frozen, the speed limit's command cap and lead, as a trained start gets them; "
+                             "deploy-check then runs its valve under it)")
     export.add_argument("--out", default="controller.netaif", help="the controller file (default controller.netaif)")
     export.add_argument("--json", action="store_true")
     export.set_defaults(func=cmd_export)

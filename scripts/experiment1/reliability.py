@@ -81,8 +81,14 @@ def stage_rows(result, rows, default_target_deg, default_direction):
         converged = int(np.sum(result["converged"][index]))
         low, high = metrics.converged_interval(converged, len(index))
         errors = np.abs(np.asarray(result["final_error_deg"][index], np.float64))
+        # Envs that ran the same episode (a frozen network on a deterministic row: a circle
+        # without noise, the default physics) count once: the row's n of distinct episodes.
+        outcome = np.stack([np.asarray(result[k][index], np.float64) for k in
+                            ("final_error_deg", "iterations_to_convergence", "grasp_lost_at")], axis=1)
+        distinct = int(np.unique(outcome, axis=0).shape[0])
         out.append({"case": case, "deviation": deviation, "target_deg": target_deg, "direction": direction,
-                    "test": test, "test_value": value, "shape": SHAPES[shape_id], "envs": s["envs"], "converged_fraction": s["converged_fraction"],
+                    "test": test, "test_value": value, "shape": SHAPES[shape_id], "envs": s["envs"],
+                    "distinct_episodes": distinct, "converged_fraction": s["converged_fraction"],
                     "converged_ci95": [low, high],
                     "error_sd_deg": float(errors.std(ddof=1)) if errors.size > 1 else None,
                     "mean_error_deg": s["final_error_deg"]["mean"], "median_error_deg": s["final_error_deg"]["median"],

@@ -53,7 +53,12 @@ def main() -> int:
     parser.add_argument("--rows", default=PAPER_ROWS)
     parser.add_argument("--law-set", dest="law_set", action="append", default=[], metavar="FIELD=VALUE",
                         help="control_law fields of the exported files (e.g. filter case C's law)")
-    parser.add_argument("--tag", default="", help="a name for this law in the file names")
+    parser.add_argument("--env-set", dest="env_set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="env fields the exported files deploy under, as the JAX rows' --set env.FIELD=VALUE "
+                             "(e.g. arm_speed_limit_rad_s=3.1: the trained start's cap and lead come with it; "
+                             "disturbance.circle_convention=centred); recorded in each file, so its native valve "
+                             "runs under them")
+    parser.add_argument("--tag", default="", help="a name for this law or env in the file names")
     parser.add_argument("--networks", default="", metavar="I,J,K",
                         help="init.networks: the stored networks to pick from (e.g. a validation's choice, "
                              "scripts/experiment3/select_networks.py); default all")
@@ -81,7 +86,8 @@ def main() -> int:
             index = int(trained.assign(networks, np.asarray([shape_id]), "best_per_shape", allowed)[0])
             from envs.config_util import parse_value
             law = {k: parse_value(v) for k, _, v in (a.partition("=") for a in args.law_set)}
-            api.export_controller(args.trained, path, env_index=index, mode=args.mode, control_law=law)
+            env = {k: parse_value(v) for k, _, v in (a.partition("=") for a in args.env_set)}
+            api.export_controller(args.trained, path, env_index=index, mode=args.mode, control_law=law, env=env)
         files[shape] = path
     from experiments import sim_to_sim
     from netaif_jax import metrics
@@ -103,7 +109,8 @@ def main() -> int:
         errors = np.concatenate([np.asarray(r["final_error_deg"]) for r in per_shape.values()])
         target = 45.0
         converged = int(np.sum(errors <= 0.5))
-        record = {"test": test, "value": value, "mode": args.mode, "law_set": args.law_set, "episodes_per_shape": args.episodes,
+        record = {"test": test, "value": value, "mode": args.mode, "law_set": args.law_set, "env_set": args.env_set,
+                  "episodes_per_shape": args.episodes,
                   "first_seed": args.first_seed, "iterations": args.iterations, "per_shape": per_shape,
                   "accuracy_pct": metrics.accuracy_pct(errors, target),
                   "accuracy_ci95": bootstrap_accuracy_ci(errors, target),
@@ -117,7 +124,8 @@ def main() -> int:
         print(f"{test}={value:g}: accuracy {record['accuracy_pct']:.1f}% [{record['accuracy_ci95'][0]:.1f}, "
               f"{record['accuracy_ci95'][1]:.1f}], converged {100 * record['converged_fraction']:.1f}% "
               f"({errors.size} episodes, {record['wall_s']:.0f} s)", flush=True)
-    lines = ["| row | episodes | accuracy [95% CI] | converged [95% Wilson] | redraws |", "| --- | ---: | ---: | ---: | ---: |"]
+    lines = ["| row | episodes | distinct episodes | accuracy [95% CI] | converged [95% Wilson] | redraws |",
+             "| --- | ---: | ---: | ---: | ---: | ---: |"]
     for test, value in rows:
         path = os.path.join(args.out, f"{test}={value:g}{args.tag}.json")
         if not os.path.exists(path):
@@ -126,7 +134,9 @@ def main() -> int:
             r = json.load(f)
         n = sum(len(s["final_error_deg"]) for s in r["per_shape"].values())
         resets = sum(sum(s["resets"]) for s in r["per_shape"].values())
-        lines.append(f"| {test} {value:g} | {n} | {r['accuracy_pct']:.1f}% [{r['accuracy_ci95'][0]:.1f}, "
+        # episodes that ended alike count once (a deterministic row: a circle without noise)
+        distinct = sum(len(set(s["final_error_deg"])) for s in r["per_shape"].values())
+        lines.append(f"| {test} {value:g} | {n} | {distinct} | {r['accuracy_pct']:.1f}% [{r['accuracy_ci95'][0]:.1f}, "
                      f"{r['accuracy_ci95'][1]:.1f}] | {100 * r['converged_fraction']:.1f}% [{100 * r['converged_ci95'][0]:.1f}, "
                      f"{100 * r['converged_ci95'][1]:.1f}] | {resets} |")
     with open(os.path.join(args.out, f"summary{args.tag}.md"), "w") as f:

@@ -2,7 +2,7 @@
 
     python scripts/experiment3/tables.py runs/t37/eval --out docs/robustness/experiment3/tables.md
 
-For every stage file (LABEL__STAGE.json) and row: envs, the paper's accuracy (100 (1 - mean
+For every stage file (LABEL__STAGE.json) and row: envs and distinct episodes, the paper's accuracy (100 (1 - mean
 |error| / 45°)) with a 95% interval (normal approximation on the pooled mean error), the
 converged share with its Wilson interval, the median redraws per env and the largest failure
 class; then one column per label with a mark where accuracy >= 95% (Tables 5-6's criterion).
@@ -23,19 +23,23 @@ PAPER = {"location_circle": 0.05, "orientation_circle": 20, "location_walk": 0.2
          "orientation_noise_A": 2, "orientation_noise_B": 5, "orientation_noise_C": 20}
 
 
-def pooled(rows):
-    """(envs, accuracy %, accuracy CI, converged share, Wilson CI, median redraws, worst failure) of rows."""
+def pooled(rows, distinct=None):
+    """(envs, accuracy %, accuracy CI, converged share, Wilson CI, median redraws, worst failure) of
+    rows. distinct: the rows' distinct episodes where fewer than their envs; the intervals then
+    rest on that n (the normal interval's half-width times sqrt(envs / distinct), the Wilson
+    interval on the distinct count), since copies of an episode add no information."""
     from netaif_jax.metrics import converged_interval
     n = sum(r["envs"] for r in rows)
+    effective = n if distinct is None else min(n, distinct)
     mean = sum(r["mean_error_deg"] * r["envs"] for r in rows) / n
     # pooled variance: within-shape variance plus the spread of the shape means
     within = sum((r["error_sd_deg"] or 0.0) ** 2 * (r["envs"] - 1) for r in rows)
     between = sum(r["envs"] * (r["mean_error_deg"] - mean) ** 2 for r in rows)
     sd = math.sqrt((within + between) / max(n - 1, 1))
-    half = 1.96 * sd / math.sqrt(n)
+    half = 1.96 * sd / math.sqrt(effective)
     accuracy = 100.0 * (1.0 - mean / 45.0)
     converged = round(sum(r["converged_fraction"] * r["envs"] for r in rows))
-    low, high = converged_interval(converged, n)
+    low, high = converged_interval(round(converged * effective / n), effective)
     failures = {k: sum(r["failure_classes"][k] * r["envs"] for r in rows) / n
                 for k in rows[0]["failure_classes"] if k != "converged"}
     worst = max(failures, key=failures.get)
@@ -43,6 +47,19 @@ def pooled(rows):
     redraws = None if any(x is None for x in redraws) else sorted(redraws)[len(redraws) // 2]
     return n, accuracy, (100.0 * (1 - (mean + half) / 45.0), 100.0 * (1 - (mean - half) / 45.0)), \
         converged / n, (low, high), redraws, (worst, failures[worst])
+
+
+def distinct_episodes(rows):
+    """(count or None, text): the n a row's interval rests on, its distinct episodes summed over
+    shapes. Stage files record them (reliability.py's distinct_episodes); in files written before
+    they did, a shape whose every env ended with the same error (sd 0: a frozen network on a
+    deterministic row) counts once, and any other shape's count was not recorded ("?")."""
+    if all("distinct_episodes" in r for r in rows):
+        count = sum(r["distinct_episodes"] for r in rows)
+        return count, str(count)
+    if all(r["error_sd_deg"] == 0.0 for r in rows):
+        return len(rows), f"{len(rows)} (sd 0)"
+    return None, "?"
 
 
 def main() -> int:
@@ -55,8 +72,9 @@ def main() -> int:
         if name.endswith(".json") and "__" in name:
             with open(os.path.join(args.folder, name)) as f:
                 stages.append(json.load(f))
-    lines = ["| protocol | stage | row | envs | accuracy [95% CI] | converged [95% Wilson] | redraws (median) | "
-             "largest failure | backend |", "| --- | --- | --- | ---: | ---: | ---: | ---: | --- | --- |"]
+    lines = ["| protocol | stage | row | envs | distinct episodes | accuracy [95% CI] | converged [95% Wilson] | "
+             "redraws (median) | largest failure | backend |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
     held = {}
     for stage in stages:
         cells = {}
@@ -69,10 +87,17 @@ def main() -> int:
                     key = f"{r['target_deg']:g}° {r['direction']}"
             cells.setdefault(key, []).append(r)
         for key, rows in cells.items():
-            n, acc, (alow, ahigh), conv, (clow, chigh), redraws, (worst, share) = pooled(rows)
+            count, distinct = distinct_episodes(rows)
+            n, acc, (alow, ahigh), conv, (clow, chigh), redraws, (worst, share) = pooled(rows, count)
             red = "-" if redraws is None else f"{redraws:.0f}"
-            lines.append(f"| {stage['label']} | {stage['stage']} | {key} | {n} | {acc:.1f}% [{alow:.1f}, {ahigh:.1f}] | "
-                         f"{100 * conv:.1f}% [{100 * clow:.1f}, {100 * chigh:.1f}] | {red} | {worst} {100 * share:.0f}% | "
+            # One episode per shape: the row is deterministic, its numbers exact for these
+            # episodes, and an interval over copies would be a false precision.
+            one = count == len(rows)
+            interval = "one episode per shape" if one else f"{alow:.1f}, {ahigh:.1f}"
+            wilson = "one episode per shape" if one else f"{100 * clow:.1f}, {100 * chigh:.1f}"
+            lines.append(f"| {stage['label']} | {stage['stage']} | {key} | {n} | {distinct} | "
+                         f"{acc:.1f}% [{interval}] | "
+                         f"{100 * conv:.1f}% [{wilson}] | {red} | {worst} {100 * share:.0f}% | "
                          f"{stage.get('backend', '?')} |")
             test = rows[0].get("test")
             if test in PAPER and abs(rows[0]["test_value"] - PAPER[test]) < 1e-12:
@@ -88,7 +113,8 @@ def main() -> int:
     summary.append("| rows held (>= 95%) | " + " | ".join(str(sum(a >= 95.0 for a in held[label].values()))
                                                        for label in labels) + " |")
     text = ("Accuracy at the paper's Table 5-6 levels (✓: >= 95%, the tables' criterion):\n\n" + "\n".join(summary)
-            + "\n\nEvery row of every stage:\n\n" + "\n".join(lines) + "\n")
+            + "\n\nEvery row of every stage (an interval rests on the distinct episodes, not the envs: envs that ran "
+            "the same episode count once; \"?\": not recorded by that stage file):\n\n" + "\n".join(lines) + "\n")
     with open(args.out, "w") as f:
         f.write(text)
     print(text)
