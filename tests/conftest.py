@@ -218,15 +218,16 @@ def pytest_collection_modifyitems(session, config, items):
 
 
 # Profiling the suite's compiles (issue 49): NETAIF_COMPILE_LOG=FILE appends one line per XLA
-# compile (test, seconds) from every worker, so a compile count and cost per test file can be read
-# with scripts/benchmarks/suite_compiles.py. Off by default: it changes nothing the tests assert.
+# compile (test, jitted function's name, seconds) from every worker, so a compile count and cost
+# per test file and per program name can be read with scripts/benchmarks/suite_compiles.py. Off
+# by default: it changes nothing the tests assert.
 if os.environ.get("NETAIF_COMPILE_LOG"):
     from jax import monitoring as _monitoring
 
-    def _log_compile(event: str, duration_s: float, **_) -> None:
+    def _log_compile(event: str, duration_s: float, fun_name: str = "?", **_) -> None:
         if event == "/jax/core/compile/backend_compile_duration":
             test = os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0]
             with open(os.environ["NETAIF_COMPILE_LOG"], "a") as f:
-                f.write(f"{test}\t{duration_s:.3f}\n")
+                f.write(f"{test}\t{fun_name}\t{duration_s:.3f}\n")
 
     _monitoring.register_event_duration_secs_listener(_log_compile)

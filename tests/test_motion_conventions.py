@@ -69,6 +69,22 @@ def test_the_numpy_twin_follows_the_centred_circle():
         np.testing.assert_allclose(twin_tilt, np.asarray(tilt), atol=1e-6)
 
 
+def _paths(cfg: DisturbanceConfig, seconds: float, keys):
+    """_path for several episode keys in one compiled program: offsets [K, T, 3], tilts [K, T, 2]."""
+    steps = int(round(seconds / DT_S))
+    times = DT_S * jnp.arange(1, steps + 1, dtype=jnp.float32)
+
+    def one(key):
+        def body(motion, inputs):
+            k, t = inputs
+            motion, offset, tilt = perturbation.step_motion(motion, k, t, DT_S, cfg)
+            return motion, (offset, tilt)
+        start = perturbation.init_motion(cfg, jax.random.fold_in(key, 1))
+        return jax.lax.scan(body, start, (jax.random.split(key, steps), times))[1]
+    offsets, tilts = jax.jit(jax.vmap(one))(jnp.stack([jax.random.PRNGKey(k) for k in keys]))
+    return np.asarray(offsets), np.asarray(tilts)
+
+
 def test_a_random_phase_gives_each_episode_its_own_start_on_the_same_circle():
     """disturbance.circle_phase "random": each episode starts its circles at a drawn phase, so a
     circle row's envs are distinct episodes; the circle keeps its radius, its widest deviation and
@@ -76,17 +92,16 @@ def test_a_random_phase_gives_each_episode_its_own_start_on_the_same_circle():
     for convention, widest in (("through_start", 2.0), ("centred", 1.0)):
         cfg = DisturbanceConfig(location_circle_amplitude_m=0.05, orientation_circle_amplitude_deg=20.0,
                                 circle_convention=convention, circle_phase="random")
-        paths = [_path(cfg, 10.0, key=k) for k in range(3)]
-        for offsets, tilts in paths:
-            np.testing.assert_allclose(np.linalg.norm(offsets, axis=1).max(), widest * 0.05, rtol=0.01)
-            np.testing.assert_allclose(np.degrees(np.linalg.norm(tilts, axis=1)).max(), widest * 20.0, rtol=0.01)
-            assert np.linalg.norm(offsets[0]) < 1e-3 and np.degrees(np.linalg.norm(tilts[0])) < 0.5
-        # Three draws, three paths (the zero phase gives one path for every key: the first test).
-        assert min(np.abs(a[0] - b[0]).max() for a, b in ((paths[0], paths[1]), (paths[1], paths[2]),
-                                                          (paths[0], paths[2]))) > 1e-3
-    zero, _ = _path(DisturbanceConfig(location_circle_amplitude_m=0.05), 3.0, key=0)
-    np.testing.assert_array_equal(zero, _path(DisturbanceConfig(location_circle_amplitude_m=0.05), 3.0, key=1)[0])
-    # The NumPy twin at the JAX draw's phase.
+        offsets, tilts = _paths(cfg, 10.0, keys=range(3))
+        np.testing.assert_allclose(np.linalg.norm(offsets, axis=2).max(axis=1), widest * 0.05, rtol=0.01)
+        np.testing.assert_allclose(np.degrees(np.linalg.norm(tilts, axis=2)).max(axis=1), widest * 20.0, rtol=0.01)
+        assert np.linalg.norm(offsets[:, 0], axis=1).max() < 1e-3
+        assert np.degrees(np.linalg.norm(tilts[:, 0], axis=1)).max() < 0.5
+        # Three draws, three paths (the zero phase gives one path for every key: below).
+        assert min(np.abs(offsets[a] - offsets[b]).max() for a, b in ((0, 1), (1, 2), (0, 2))) > 1e-3
+    zero, _ = _paths(DisturbanceConfig(location_circle_amplitude_m=0.05), 3.0, keys=(0, 1))
+    np.testing.assert_array_equal(zero[0], zero[1])
+    # The NumPy twin at the JAX draw's phase, which step_motion carries on unchanged.
     cfg = ValveConfig(disturbance=DisturbanceConfig(location_circle_amplitude_m=0.05, orientation_circle_amplitude_deg=20.0,
                                                      circle_phase="random"))
     motion = perturbation.init_motion(cfg.disturbance, jax.random.PRNGKey(3))
@@ -94,21 +109,20 @@ def test_a_random_phase_gives_each_episode_its_own_start_on_the_same_circle():
     twin.reset(np.random.default_rng(0))
     assert 0.0 <= twin.circle_phase_rad < 2 * np.pi
     twin.circle_phase_rad = float(motion["circle_phase_rad"])
+    step = jax.jit(lambda m, k, t: perturbation.step_motion(m, k, t, DT_S, cfg.disturbance))
     for k in range(1, 400, 37):
         time_s = k * DT_S
-        _, offset, tilt = perturbation.step_motion(motion, jax.random.PRNGKey(k), jnp.float32(time_s), DT_S,
-                                                   cfg.disturbance)
+        after, offset, tilt = step(motion, jax.random.PRNGKey(k), jnp.float32(time_s))
+        assert float(after["circle_phase_rad"]) == float(motion["circle_phase_rad"])
         twin_offset, twin_tilt = twin.motion(time_s)
         np.testing.assert_allclose(twin_offset, np.asarray(offset), atol=1e-6)
         np.testing.assert_allclose(twin_tilt, np.asarray(tilt), atol=1e-6)
-    # The env draws it at reset, one phase per episode key, and carries it through a step.
+    # The env draws it at reset, one phase per episode key.
     import envs
     env = envs.make("valve", ValveConfig(shape="square", backend="mujoco", disturbance=cfg.disturbance))
-    states = [env.reset(jax.random.PRNGKey(k)) for k in (0, 1)]
-    phases = [float(s.info["motion"]["circle_phase_rad"]) for s in states]
-    assert phases[0] != phases[1] and all(0.0 <= p < 2 * np.pi for p in phases)
-    after = env.step(states[0], jnp.zeros(7))
-    assert float(after.info["motion"]["circle_phase_rad"]) == phases[0]
+    states = jax.jit(jax.vmap(env.reset))(jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)]))
+    phases = np.asarray(states.info["motion"]["circle_phase_rad"])
+    assert phases[0] != phases[1] and np.all((0.0 <= phases) & (phases < 2 * np.pi))
 
 
 def test_a_wrong_convention_is_named_before_anything_runs():

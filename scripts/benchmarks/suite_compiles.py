@@ -22,10 +22,14 @@ def main() -> None:
     args = parser.parse_args()
     per_file = collections.defaultdict(list)
     per_test = collections.defaultdict(float)
+    per_program = collections.defaultdict(list)     # (file, function name) -> compile seconds
     for line in open(args.log):
-        test, seconds = line.rstrip("\n").rsplit("\t", 1)
-        per_file[test.split("::")[0].split("/")[-1]].append(float(seconds))
-        per_test[test] += float(seconds)
+        fields = line.rstrip("\n").split("\t")
+        test, seconds = fields[0], float(fields[-1])
+        name = fields[1] if len(fields) == 3 else "?"   # logs before the name was recorded
+        per_file[test.split("::")[0].split("/")[-1]].append(seconds)
+        per_test[test] += seconds
+        per_program[test.split("::")[0].split("/")[-1], name].append(seconds)
     wall = collections.Counter()
     if args.junit:
         for case in ET.parse(args.junit).iter("testcase"):
@@ -40,6 +44,10 @@ def main() -> None:
     print("Costliest tests by compile seconds:")
     for test, seconds in sorted(per_test.items(), key=lambda kv: -kv[1])[: args.top]:
         print(f"  {seconds:7.1f} s  {test}")
+    print("\nCostliest programs by name and file (compiles, seconds): a name compiled in several files,"
+          "\nor many times in one, is where one shared program would pay:")
+    for (f, name), seconds in sorted(per_program.items(), key=lambda kv: -sum(kv[1]))[: args.top]:
+        print(f"  {sum(seconds):7.1f} s  {len(seconds):4d} x  {name}  ({f})")
 
 
 if __name__ == "__main__":
