@@ -136,9 +136,14 @@ def main() -> int:
         resets = sum(sum(s["resets"]) for s in r["per_shape"].values())
         # episodes that ended alike count once (a deterministic row: a circle without noise)
         distinct = sum(len(set(s["final_error_deg"])) for s in r["per_shape"].values())
-        lines.append(f"| {test} {value:g} | {n} | {distinct} | {r['accuracy_pct']:.1f}% [{r['accuracy_ci95'][0]:.1f}, "
-                     f"{r['accuracy_ci95'][1]:.1f}] | {100 * r['converged_fraction']:.1f}% [{100 * r['converged_ci95'][0]:.1f}, "
-                     f"{100 * r['converged_ci95'][1]:.1f}] | {resets} |")
+        if distinct == len(r["per_shape"]):   # copies of one episode per shape: no interval to give
+            accuracy = f"{r['accuracy_pct']:.1f}% [one episode per shape]"
+            converged = f"{100 * r['converged_fraction']:.1f}% [one episode per shape]"
+        else:
+            accuracy = f"{r['accuracy_pct']:.1f}% [{r['accuracy_ci95'][0]:.1f}, {r['accuracy_ci95'][1]:.1f}]"
+            converged = (f"{100 * r['converged_fraction']:.1f}% [{100 * r['converged_ci95'][0]:.1f}, "
+                         f"{100 * r['converged_ci95'][1]:.1f}]")
+        lines.append(f"| {test} {value:g} | {n} | {distinct} | {accuracy} | {converged} | {resets} |")
     with open(os.path.join(args.out, f"summary{args.tag}.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     print("\n".join(lines))
