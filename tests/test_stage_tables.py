@@ -60,3 +60,22 @@ def test_copies_of_an_episode_count_once_and_a_deterministic_row_gets_no_interva
     assert tables.distinct_episodes(old) == (2, "2 (sd 0)")
     old_mixed = [{k: v for k, v in r.items() if k != "distinct_episodes"} for r in stage_rows]
     assert tables.distinct_episodes(old_mixed) == (None, "?")
+
+
+def test_blocks_of_one_stage_pool_into_one_row(scripts):
+    """tables.py --pool-blocks: a stage run as blocks NAME_b0, NAME_b1 (each its own seeds) reads
+    as one stage NAME whose envs and distinct episodes add up; other stages stay as they are."""
+    reliability, tables = scripts
+    cell = Cell("fig6", "default")
+    rows = [(cell, 0)] * 2
+
+    def stage(name, errors, label="trained"):
+        return {"label": label, "stage": name, "rows": reliability.stage_rows(_result(errors), rows, 45.0, "clockwise")}
+    pooled = tables.pool_blocks([stage("table4_b1", [0.3, 0.2]), stage("table4_b0", [0.1, 0.2]),
+                                 stage("paper", [1.0, 2.0]), stage("table4_b0", [0.4, 0.4], label="pd")])
+    assert sorted((s["label"], s["stage"]) for s in pooled) == [("pd", "table4"), ("trained", "paper"),
+                                                                 ("trained", "table4")]
+    merged = next(s for s in pooled if (s["label"], s["stage"]) == ("trained", "table4"))
+    assert merged["blocks"] == 2 and [r["envs"] for r in merged["rows"]] == [2, 2]
+    # Each block counts its own (blocks draw other seeds, so their episodes are other episodes).
+    assert tables.distinct_episodes(merged["rows"]) == (4, "4")

@@ -62,16 +62,41 @@ def distinct_episodes(rows):
     return None, "?"
 
 
+def pool_blocks(stages):
+    """Stages NAME_bK of one label (blocks of one stage, each with its own seeds) as one stage
+    NAME with every block's rows; other stages as they are. Blocks in block order."""
+    import re
+    pooled_stages, index = [], {}
+    for stage in sorted(stages, key=lambda s: (s["label"], s["stage"])):
+        match = re.fullmatch(r"(.+)_b(\d+)", stage["stage"])
+        if not match:
+            pooled_stages.append(stage)
+            continue
+        key = (stage["label"], match.group(1))
+        if key not in index:
+            index[key] = len(pooled_stages)
+            pooled_stages.append({**stage, "stage": match.group(1), "rows": [], "blocks": 0})
+        merged = pooled_stages[index[key]]
+        merged["rows"] = merged["rows"] + stage["rows"]
+        merged["blocks"] += 1
+    return pooled_stages
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folder")
     parser.add_argument("--out", required=True)
+    parser.add_argument("--pool-blocks", dest="pool_blocks", action="store_true",
+                        help="pool a stage run as blocks (stages NAME_b0, NAME_b1, ... of one label, each "
+                             "drawing its own seeds) into one stage NAME")
     args = parser.parse_args()
     stages = []
     for name in sorted(os.listdir(args.folder)):
         if name.endswith(".json") and "__" in name:
             with open(os.path.join(args.folder, name)) as f:
                 stages.append(json.load(f))
+    if args.pool_blocks:
+        stages = pool_blocks(stages)
     lines = ["| protocol | stage | row | envs | distinct episodes | accuracy [95% CI] | converged [95% Wilson] | "
              "redraws (median) | largest failure | backend |",
              "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
