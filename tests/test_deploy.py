@@ -527,6 +527,14 @@ def test_export_under_the_speed_limit_carries_the_trained_start_s_cap_lead_and_e
     assert manifest["options"]["speed_limit_command_cap"] == pytest.approx(3.1)
     assert manifest["control_law"]["lead_time_s"] == pytest.approx(0.1)
     assert sim_to_sim.env_config(manifest).arm_speed_limit_rad_s == pytest.approx(3.1)
+    # Under filter case C the file takes case C's whole law, as a trained start in JAX does
+    # (init.law_by_filter: grasp trusts and round 11's angle gain), not only what --law-set names.
+    case_c = str(tmp_path / "case_c.netaif")
+    assert cli.main(["export", str(pipeline["out"]), "--mode", "frozen", "--env-set", "filter.kind=kalman+lowpass",
+                     "--out", case_c, "--json"]) == 0
+    from netaif_jax.config import CASE_C_LAW
+    law = deploy.read_artifact(case_c)[0]["control_law"]
+    assert {k: law[k] for k in CASE_C_LAW} == pytest.approx(CASE_C_LAW)
     plain = deploy.read_artifact(pipeline["artifact"])[0]
     assert plain["control_law"]["lead_time_s"] == 0.0
     assert sim_to_sim.env_config(plain).arm_speed_limit_rad_s == 0.0

@@ -35,4 +35,4 @@ $S --tag _limit_phase_centred --env-set disturbance.circle_phase=random --env-se
 $S --tag _limit --episodes 32 --rows "$WALKS"
 $S --tag _limit_persistent --env-set disturbance.walk_persistence_s=1 --episodes 32 --rows "$WALKS"
 $S --tag _limit --episodes 16 --rows location_noise_A=0.005,location_noise_B=0.01,orientation_noise_A=2,orientation_noise_B=5
-$S --tag _limit_lawC --law-set grasp_position_trust=1 --law-set grasp_axis_trust=1 --episodes 16 --rows location_noise_C=0.1,orientation_noise_C=20
+$S --tag _limit_lawC --env-set filter.kind=kalman+lowpass --episodes 16 --rows location_noise_C=0.1,orientation_noise_C=20

@@ -14,4 +14,7 @@ $S --tag _limit_phase --env-set disturbance.circle_phase=random --episodes 32 --
 $S --tag _limit_phase_centred --env-set disturbance.circle_phase=random --env-set disturbance.circle_convention=centred --episodes 32 --rows location_circle=0.05,orientation_circle=20
 $S --tag _limit_persistent --env-set disturbance.walk_persistence_s=1 --episodes 32 --rows location_walk=0.2,orientation_walk=20
 $S --tag _limit --episodes 16 --rows "$NOISE"
-$S --tag _limit_lawC --law-set grasp_position_trust=1 --law-set grasp_axis_trust=1 --episodes 16 --rows location_noise_C=0.1,orientation_noise_C=20
+# Case C's rows: the file exported under filter case C takes case C's whole law (init.law_by_filter:
+# grasp trusts 1, 1 and round 11's angle gain 0.35), as the JAX rows do. (A first run named the
+# trusts alone with --law-set and so kept the old angle gain: 94.5% on orientation noise C; replaced.)
+$S --tag _limit_lawC --env-set filter.kind=kalman+lowpass --episodes 16 --rows location_noise_C=0.1,orientation_noise_C=20
