@@ -320,7 +320,11 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
         interval = "" if record["low_pct"] is None and record["high_pct"] is None else \
             f" [{_pct(record['low_pct'], '-inf')}, {_pct(record['high_pct'], '+inf')}]"
         accuracy = "no envs" if record["accuracy_pct"] is None else f"{record['accuracy_pct']:.1f}%"
-        return f"{_fmt(record['value'], record['unit'])}: {accuracy}{interval} n={record['n']} {record['decision']}"
+        # Copies of one episode (points stored before the count have no "distinct"): say how few.
+        copies = (f" ({record['distinct']} distinct)" if record.get("distinct") is not None
+                  and record["distinct"] < record["n"] else "")
+        return (f"{_fmt(record['value'], record['unit'])}: {accuracy}{interval} n={record['n']}{copies} "
+                f"{record['decision']}")
 
     def tolerance_rows(names, paper):
         rows = []
@@ -362,7 +366,10 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
     md += ["", "The Kalman filter's assumed noise and the low-pass cutoff are in `config.json` "
            "(`netaif_batch_run.env.filter`); they are fixed across each grid, as a tuned filter would be.", ""]
     md += [f"### Bisection points{on(robust)}", "",
-           f"Every point each method's bisection opened, in the order opened. n: envs ({shapes} shape(s) pooled); "
+           f"Every point each method's bisection opened, in the order opened. n: envs ({shapes} shape(s) pooled), "
+           "with the distinct episodes among them where fewer (a frozen network on a row that draws nothing per "
+           "env, such as a circle without noise, runs one episode per shape: its accuracy is exact for those "
+           "episodes, and its interval over copies says nothing beyond them); "
            "interval: the stopping rule's accuracy interval (-inf where a bound needs more envs); decision: pass, "
            "fail, undecided (at the cap), moot (the bracket moved past it first) or stopped (time budget); CPU: "
            "its share of the batches it ran in (`time.process_time`).", "",
@@ -371,8 +378,10 @@ def write(cfg: ReproduceConfig, measured: dict, out_dir: str) -> str:
     for method, records in points_by_method.items():
         for r in records:
             accuracy = "-" if r["accuracy_pct"] is None else f"{r['accuracy_pct']:.2f}%"
+            n = (f"{r['n']} ({r['distinct']} distinct)" if r.get("distinct") is not None and r["distinct"] < r["n"]
+                 else f"{r['n']}")
             md.append(f"| {method} | {r['test']} | {_fmt(r['value'], r['unit'])} | {r['round']} | {r['looks']} | "
-                      f"{r['n']} | {accuracy} | [{_pct(r['low_pct'], '-inf')}, {_pct(r['high_pct'], '+inf')}] | {r['decision']} | "
+                      f"{n} | {accuracy} | [{_pct(r['low_pct'], '-inf')}, {_pct(r['high_pct'], '+inf')}] | {r['decision']} | "
                       f"{r['cpu_s']:.1f} |")
     md.append("")
 

@@ -248,9 +248,12 @@ class Point:
     decision: str = "open"
 
     def record(self) -> dict:
-        """What a report reads (JSON-ready, the errors left out: the results frame holds them)."""
+        """What a report reads (JSON-ready, the errors left out: the results frame holds them).
+        distinct: how many of the n errors differ; fewer than n where envs ran the same episode
+        (a frozen network on a row with nothing drawn per env), whose copies add no information."""
         j = self.judgement
         return {"search": self.search, "index": self.index, "round": self.round, "n": len(self.errors_deg),
+                "distinct": len(set(self.errors_deg)),
                 "looks": self.looks, "accuracy_pct": None if j is None else j.accuracy_pct,
                 "low_pct": None if j is None or not math.isfinite(j.low_pct) else j.low_pct,
                 "high_pct": None if j is None or not math.isfinite(j.high_pct) else j.high_pct,

@@ -167,6 +167,11 @@ def test_an_undecided_point_counts_as_not_passing_and_moot_points_stop():
     by_index = {p.index: p for p in state.points}
     assert by_index[0].decision == "pass" and by_index[2].decision == "fail"
     assert by_index[1].decision == "undecided" and by_index[1].record()["n"] == RULE.cap
+    assert by_index[1].record()["distinct"] == RULE.cap          # gamma draws: every env its own
+    # A point fed copies of one episode per shape says so: n envs, 3 distinct errors.
+    copies = bisection.record(bisection.next_look(bisection.sequential_start({"c": [1.0]}), 1)[0], RULE,
+                              {("c", 0): np.tile([0.2, 0.5, 0.9], RULE.block // 3 + 1)[:RULE.block]})
+    assert copies.points[0].record()["n"] == RULE.block and copies.points[0].record()["distinct"] == 3
     assert state.brackets["t"] == bisection.Bracket(0, 1)
     # A failure at a lower level makes a still-open higher point of its round moot.
     state = bisection.sequential_start({"t": [1.0, 2.0, 3.0, 4.0]})
