@@ -50,6 +50,10 @@ def main() -> int:
     from netaif_jax import control_laws, rollout
     experiment = rollout.Experiment(run)
     params, carry = jax.jit(experiment.init)(jax.random.PRNGKey(run.seed), experiment.template())
+    if experiment.run.init.path:   # a trained start: each env its stored network, as `netaif run` gives it
+        from netaif_jax import trained
+        _, prepare_for = trained.loader(experiment.run)
+        params, carry = prepare_for(experiment.params_in_axes)(params, carry)
 
     def advance(params, carry):
         models, in_axes = experiment.models(carry.model_keys, carry.shape_ids)
