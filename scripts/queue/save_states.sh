@@ -11,8 +11,12 @@ for grid in "$@"; do
   for run in "$grid"/*/seed_*; do
     [[ -d "$run/run_state" ]] || continue
     dest="state/$name/${run#"$grid"/}"
-    rm -rf "$dest"; mkdir -p "$dest"
-    cp -r "$run/run_state" "$run/policy_checkpoint" "$dest/"
+    rm -rf "$dest"; mkdir -p "$dest/run_state"
+    # Only the newest step of the run state: a resume reads that one, and an older step kept
+    # beside it (orbax keeps the one it restored from) would double what git stores.
+    newest="$(ls "$run/run_state" | grep -E '^[0-9]+$' | sort -n | tail -1)"
+    cp -r "$run/run_state/$newest" "$dest/run_state/"
+    cp -r "$run/policy_checkpoint" "$dest/"
     cp "$run"/summary*.json "$dest/" 2>/dev/null || true
     echo "saved $run -> $dest ($(du -sh "$dest" | cut -f1))"
   done

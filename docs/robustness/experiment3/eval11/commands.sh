@@ -2,9 +2,9 @@
 # Issue 47's evaluation of round 13's networks (2232, 802, 317: validated on the orientation
 # circle), seeds 0+, native, at round 12's defaults under the robot's speed limit: the ten rows
 # under today's conventions and with random circle phases, the centred and persistent readings,
-# Table 4 (1,024 distinct episodes per shape where the case draws any) and the targets stage, then
+# Table 4 at 1,024 per shape and case and the targets stage, then
 # sim-to-sim of the exported files. Every stage is small (one queue segment is 14 minutes and a
-# stage is the unit that resumes): Table 4's cases A and B run as blocks of 64 per shape, each its own stage
+# stage is the unit that resumes): Table 4 runs as blocks of 64 per shape, each its own stage
 # of one invocation, so each draws its own seeds (reliability.py folds the stage number into the
 # key); tables.py --pool-blocks pools a stage's blocks (NAME_bK) back into one row.
 set -euxo pipefail
@@ -25,11 +25,11 @@ python $R --label trained_phase --first-seed 0 $(stages "$CIRCLES") --set init.p
 python $R --label trained_phase_centred --first-seed 0 $(stages "$CIRCLES") --set init.path=$T --set "$N" --set $L --set $P --set env.disturbance.circle_convention=centred --out "$O"
 python $R --label trained_centred --first-seed 0 $(stages "$CIRCLES") --set init.path=$T --set "$N" --set $L --set env.disturbance.circle_convention=centred --out "$O"
 python $R --label trained_persistent --first-seed 0 $(stages "$WALKS") --set init.path=$T --set "$N" --set $L --set env.disturbance.walk_persistence_s=1 --out "$O"
-# Table 4: a frozen network on the default physics or case C (a friction decrease drawn for no
-# env) runs one episode per shape however many envs it gets (round 13's distinct counts), so those
-# cells and the targets stage (default physics) run 64 per shape once, which shows the count; cases
-# A and B draw per env and get 1,024 per shape in 16 blocks.
-python $R --label trained --first-seed 0 --stage "table4_once=default,C:0.75:64" $(blocks table4_ab "A:0.75,B:0.75" 16) --set init.path=$T --set "$N" --set $L --out "$O"
+# Table 4 at 1,024 per shape and case in 16 blocks. (A frozen network on the default physics or
+# case C, a friction decrease drawn for no env, runs one episode per shape however many envs it
+# gets: round 13's distinct counts. The blocks keep those cells, as the first eight had run when
+# that was seen; the targets stage, default physics only, runs 64 per shape once.)
+python $R --label trained --first-seed 0 $(blocks table4 "default,A:0.75,B:0.75,C:0.75" 16) --set init.path=$T --set "$N" --set $L --out "$O"
 python $R --label trained --first-seed 0 --stage "targets=default@10cw,default@10ccw,default@30cw,default@45ccw,default@60ccw,default@75cw,default@90cw,default@90ccw:64" --set init.path=$T --set "$N" --set $L --out "$O"
 cp docs/robustness/experiment3/eval9/pd*.json docs/robustness/experiment3/eval10/pd_phase*.json "$O/"
 python scripts/experiment3/tables.py "$O" --pool-blocks --out "$O/tables.md"
