@@ -76,6 +76,19 @@ def test_blocks_of_one_stage_pool_into_one_row(scripts):
     assert sorted((s["label"], s["stage"]) for s in pooled) == [("pd", "table4"), ("trained", "paper"),
                                                                  ("trained", "table4")]
     merged = next(s for s in pooled if (s["label"], s["stage"]) == ("trained", "table4"))
-    assert merged["blocks"] == 2 and [r["envs"] for r in merged["rows"]] == [2, 2]
-    # Each block counts its own (blocks draw other seeds, so their episodes are other episodes).
-    assert tables.distinct_episodes(merged["rows"]) == (4, "4")
+    assert merged["blocks"] == 2 and [r["envs"] for r in merged["rows"]] == [4]   # one (cell, shape) row
+    assert merged["rows"][0]["mean_error_deg"] == pytest.approx(np.mean([0.1, 0.2, 0.3, 0.2]))
+    # The union of the blocks' episodes: 0.2 ended both blocks alike, so 3 distinct of 4.
+    assert tables.distinct_episodes(merged["rows"]) == (3, "3")
+    # Blocks written before the union was recorded: one episode where every block ran the same one,
+    # else an upper bound.
+    old = [{k: v for k, v in r.items() if k != "distinct_final_errors_deg"} for r in
+           stage("t_b0", [0.4, 0.4])["rows"] + stage("t_b1", [0.4, 0.4])["rows"]]
+    same = tables.pool_blocks([{"label": "x", "stage": "t_b0", "rows": old[:1]},
+                               {"label": "x", "stage": "t_b1", "rows": old[1:]}])
+    assert tables.distinct_episodes(same[0]["rows"]) == (1, "1")
+    other = [{k: v for k, v in r.items() if k != "distinct_final_errors_deg"} for r in
+             stage("t_b0", [0.1, 0.2])["rows"] + stage("t_b1", [0.3, 0.4])["rows"]]
+    bound = tables.pool_blocks([{"label": "x", "stage": "t_b0", "rows": other[:1]},
+                                {"label": "x", "stage": "t_b1", "rows": other[1:]}])
+    assert tables.distinct_episodes(bound[0]["rows"]) == (4, "<= 4")

@@ -88,7 +88,10 @@ def stage_rows(result, rows, default_target_deg, default_direction):
         distinct = int(np.unique(outcome, axis=0).shape[0])
         out.append({"case": case, "deviation": deviation, "target_deg": target_deg, "direction": direction,
                     "test": test, "test_value": value, "shape": SHAPES[shape_id], "envs": s["envs"],
-                    "distinct_episodes": distinct, "converged_fraction": s["converged_fraction"],
+                    "distinct_episodes": distinct,
+                    # so that blocks of one stage (tables.py --pool-blocks) can count their union
+                    "distinct_final_errors_deg": sorted({float(e) for e in result["final_error_deg"][index]}),
+                    "converged_fraction": s["converged_fraction"],
                     "converged_ci95": [low, high],
                     "error_sd_deg": float(errors.std(ddof=1)) if errors.size > 1 else None,
                     "mean_error_deg": s["final_error_deg"]["mean"], "median_error_deg": s["final_error_deg"]["median"],

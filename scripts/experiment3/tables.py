@@ -56,15 +56,42 @@ def distinct_episodes(rows):
     deterministic row) counts once, and any other shape's count was not recorded ("?")."""
     if all("distinct_episodes" in r for r in rows):
         count = sum(r["distinct_episodes"] for r in rows)
+        if any(r.get("distinct_upper_bound") for r in rows):   # blocks whose union was not recorded
+            return count, f"<= {count}"
         return count, str(count)
     if all(r["error_sd_deg"] == 0.0 for r in rows):
         return len(rows), f"{len(rows)} (sd 0)"
     return None, "?"
 
 
+def _merge_block_rows(rows):
+    """One row per (cell, shape) from the same row of several blocks: envs add up, and so do the
+    converged share, mean and spread (by envs); distinct episodes are the union of the blocks'
+    final errors where recorded, one where every block ran one and the same episode (a
+    deterministic cell: equal mean error), else the sum, marked as an upper bound."""
+    n = sum(r["envs"] for r in rows)
+    mean = sum(r["mean_error_deg"] * r["envs"] for r in rows) / n
+    within = sum((r["error_sd_deg"] or 0.0) ** 2 * (r["envs"] - 1) for r in rows)
+    between = sum(r["envs"] * (r["mean_error_deg"] - mean) ** 2 for r in rows)
+    merged = dict(rows[0], envs=n, mean_error_deg=mean, error_sd_deg=math.sqrt((within + between) / max(n - 1, 1)),
+                  converged_fraction=sum(r["converged_fraction"] * r["envs"] for r in rows) / n,
+                  failure_classes={k: sum(r["failure_classes"][k] * r["envs"] for r in rows) / n
+                                   for k in rows[0]["failure_classes"]})
+    redraws = [r.get("redraws_median") for r in rows]
+    merged["redraws_median"] = None if any(x is None for x in redraws) else float(sorted(redraws)[len(redraws) // 2])
+    if all("distinct_final_errors_deg" in r for r in rows):
+        merged["distinct_episodes"] = len(set().union(*(r["distinct_final_errors_deg"] for r in rows)))
+    elif all(r.get("distinct_episodes") == 1 for r in rows) and len({r["mean_error_deg"] for r in rows}) == 1:
+        merged["distinct_episodes"] = 1
+    elif all("distinct_episodes" in r for r in rows):
+        merged["distinct_episodes"] = sum(r["distinct_episodes"] for r in rows)
+        merged["distinct_upper_bound"] = True
+    return merged
+
+
 def pool_blocks(stages):
     """Stages NAME_bK of one label (blocks of one stage, each with its own seeds) as one stage
-    NAME with every block's rows; other stages as they are. Blocks in block order."""
+    NAME whose rows merge each (cell, shape) over the blocks; other stages as they are."""
     import re
     pooled_stages, index = [], {}
     for stage in sorted(stages, key=lambda s: (s["label"], s["stage"])):
@@ -79,6 +106,14 @@ def pool_blocks(stages):
         merged = pooled_stages[index[key]]
         merged["rows"] = merged["rows"] + stage["rows"]
         merged["blocks"] += 1
+    for stage in pooled_stages:
+        if "blocks" in stage:
+            groups = {}
+            for r in stage["rows"]:
+                key = (r["case"], r["deviation"], r["target_deg"], r["direction"], r.get("test"), r.get("test_value"),
+                       r["shape"])
+                groups.setdefault(key, []).append(r)
+            stage["rows"] = [_merge_block_rows(rows) for rows in groups.values()]
     return pooled_stages
 
 
