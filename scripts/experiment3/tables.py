@@ -23,19 +23,24 @@ PAPER = {"location_circle": 0.05, "orientation_circle": 20, "location_walk": 0.2
          "orientation_noise_A": 2, "orientation_noise_B": 5, "orientation_noise_C": 20}
 
 
+def _mean_and_sd(rows):
+    """(envs, mean |error|, sd) of rows pooled by envs: within-row variance plus the spread of the
+    row means."""
+    n = sum(r["envs"] for r in rows)
+    mean = sum(r["mean_error_deg"] * r["envs"] for r in rows) / n
+    within = sum((r["error_sd_deg"] or 0.0) ** 2 * (r["envs"] - 1) for r in rows)
+    between = sum(r["envs"] * (r["mean_error_deg"] - mean) ** 2 for r in rows)
+    return n, mean, math.sqrt((within + between) / max(n - 1, 1))
+
+
 def pooled(rows, distinct=None):
     """(envs, accuracy %, accuracy CI, converged share, Wilson CI, median redraws, worst failure) of
     rows. distinct: the rows' distinct episodes where fewer than their envs; the intervals then
     rest on that n (the normal interval's half-width times sqrt(envs / distinct), the Wilson
     interval on the distinct count), since copies of an episode add no information."""
     from netaif_jax.metrics import converged_interval
-    n = sum(r["envs"] for r in rows)
+    n, mean, sd = _mean_and_sd(rows)   # over shapes
     effective = n if distinct is None else min(n, distinct)
-    mean = sum(r["mean_error_deg"] * r["envs"] for r in rows) / n
-    # pooled variance: within-shape variance plus the spread of the shape means
-    within = sum((r["error_sd_deg"] or 0.0) ** 2 * (r["envs"] - 1) for r in rows)
-    between = sum(r["envs"] * (r["mean_error_deg"] - mean) ** 2 for r in rows)
-    sd = math.sqrt((within + between) / max(n - 1, 1))
     half = 1.96 * sd / math.sqrt(effective)
     accuracy = 100.0 * (1.0 - mean / 45.0)
     converged = round(sum(r["converged_fraction"] * r["envs"] for r in rows))
@@ -69,18 +74,19 @@ def _merge_block_rows(rows):
     converged share, mean and spread (by envs); distinct episodes are the union of the blocks'
     final errors where recorded, one where every block ran one and the same episode (a
     deterministic cell: equal mean error), else the sum, marked as an upper bound."""
-    n = sum(r["envs"] for r in rows)
-    mean = sum(r["mean_error_deg"] * r["envs"] for r in rows) / n
-    within = sum((r["error_sd_deg"] or 0.0) ** 2 * (r["envs"] - 1) for r in rows)
-    between = sum(r["envs"] * (r["mean_error_deg"] - mean) ** 2 for r in rows)
-    merged = dict(rows[0], envs=n, mean_error_deg=mean, error_sd_deg=math.sqrt((within + between) / max(n - 1, 1)),
-                  converged_fraction=sum(r["converged_fraction"] * r["envs"] for r in rows) / n,
+    n, mean, sd = _mean_and_sd(rows)   # over blocks
+    # Per-block statistics that do not pool (medians, percentiles, intervals) are left out.
+    unpooled = ("accuracy_pct", "median_error_deg", "p95_error_deg", "converged_ci95", "iterations_median",
+                "grasp_lost_at_median", "distinct_final_errors_deg")
+    merged = dict({k: v for k, v in rows[0].items() if k not in unpooled}, envs=n, mean_error_deg=mean,
+                  error_sd_deg=sd, converged_fraction=sum(r["converged_fraction"] * r["envs"] for r in rows) / n,
                   failure_classes={k: sum(r["failure_classes"][k] * r["envs"] for r in rows) / n
                                    for k in rows[0]["failure_classes"]})
     redraws = [r.get("redraws_median") for r in rows]
     merged["redraws_median"] = None if any(x is None for x in redraws) else float(sorted(redraws)[len(redraws) // 2])
     if all("distinct_final_errors_deg" in r for r in rows):
-        merged["distinct_episodes"] = len(set().union(*(r["distinct_final_errors_deg"] for r in rows)))
+        merged["distinct_final_errors_deg"] = sorted(set().union(*(r["distinct_final_errors_deg"] for r in rows)))
+        merged["distinct_episodes"] = len(merged["distinct_final_errors_deg"])
     elif all(r.get("distinct_episodes") == 1 for r in rows) and len({r["mean_error_deg"] for r in rows}) == 1:
         merged["distinct_episodes"] = 1
     elif all("distinct_episodes" in r for r in rows):
