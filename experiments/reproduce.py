@@ -128,7 +128,7 @@ def grid_experiment_class():
             carry = rollout.Carry(env_state=env_state, net_state=net_state,
                                   law_state=control_laws.init_law_state(n), last_outside=jnp.zeros(n, jnp.int32),
                                   outcome=metrics.init_outcome(n, template.window_start), model_keys=model_keys, shape_ids=jnp.asarray(grid["shape_ids"], jnp.int32),
-                                  law_gains=law_gains)
+                                  law_gains=law_gains, release=self.init_release(n, template))
             return params, carry
 
         def strength_varies(self, carry):

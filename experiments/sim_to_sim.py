@@ -63,6 +63,7 @@ def run_episode(controller: deploy.Controller, env, iterations: int, seed: int, 
     return {"final_error_deg": float(error_deg[-1]), "converged": bool(error_deg[-1] <= tolerance_deg),
             "iterations_to_convergence": last_outside + 1 if error_deg[-1] <= tolerance_deg else -1,
             "failed": bool(env.failed), "resets_total": controller.network.resets_total,
+            "released_at": controller.released_at,
             "latency_s": latency, "error_trace_deg": error_deg}
 
 
@@ -90,6 +91,7 @@ def deploy_check(path: str, shape: Optional[str] = None, case: Optional[str] = N
         "tolerance_deg": tolerance, "simulator": "native MuJoCo (mj_step), NumPy controller",
         "per_episode_final_error_deg": final.tolist(),
         "per_episode_resets": [r["resets_total"] for r in runs],
+        "per_episode_released_at": [r["released_at"] for r in runs],
         "controller_latency_us": latency_stats_us(np.concatenate([r["latency_s"] for r in runs])),
         "paper_table8_ms": PAPER_TABLE8_MS,
         "physics_step_us": latency_stats_us(np.asarray(env.physics_step_s)),

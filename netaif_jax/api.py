@@ -181,6 +181,9 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
         "grasp_lost_at": result["grasp_lost_at"],
         "max_error_deg": result["max_error_deg"],
     })
+    if "released_at" in result:   # a frozen start that may let go (init.release_distance_m)
+        per_env["released_at"] = result["released_at"]
+        summary["released_envs"] = int((result["released_at"] >= 0).sum())
     if out and writes:
         with open(os.path.join(out, "summary.json"), "w") as f:
             json.dump(summary, f, indent=2, sort_keys=True)
@@ -196,7 +199,8 @@ def _checkpoint_dir(path: str) -> str:
 
 
 def export_controller(checkpoint_path: str, out: str, step=None, env_index=None, mode: Optional[str] = None,
-                      control_law: Optional[dict] = None, env: Optional[dict] = None) -> dict:
+                      control_law: Optional[dict] = None, env: Optional[dict] = None,
+                      init: Optional[dict] = None) -> dict:
     """Exports one network of a checkpointed run as a deployment file (and its StableHLO step).
 
     checkpoint_path: a run's out folder (or its checkpoints/ folder); step: the checkpoint step
@@ -208,7 +212,9 @@ def export_controller(checkpoint_path: str, out: str, step=None, env_index=None,
     setting per filter case); env: ValveConfig fields the file deploys under (e.g.
     {"arm_speed_limit_rad_s": 3.1}), resolved with `mode` as a trained start under them is
     (init.speed_limit_command_cap, init.speed_limit_lead_time_s) and recorded in the file's
-    source config, so `netaif deploy-check` runs its native valve under them. Returns
+    source config, so `netaif deploy-check` runs its native valve under them; init: InitConfig
+    fields of the trained start the file deploys as (with mode, e.g. {"release_distance_m": 0.05},
+    recorded in the file's "release"). Returns
     what was written: {'artifact', 'bytes', 'env_index', 'final_error_deg', ...}. Load the file
     with load_controller(path) (deploy.Controller.load: NumPy only).
     """
@@ -223,10 +229,13 @@ def export_controller(checkpoint_path: str, out: str, step=None, env_index=None,
     record = checkpoint.read_record(directory, step)
     experiment = rollout.Experiment(RunConfig.from_dict(record["config"]))
     params, carry, done, record = checkpoint.restore(directory, experiment, step)
+    if init and mode is None:
+        raise ConfigError(f"init fields {sorted(init)} describe a trained start: give its mode (--mode frozen)")
     if mode is not None or control_law or env:   # the file's options (the weights are the run's)
         from netaif_jax.config import resolve_init
         deployed = experiment.run.replace(**{f"control_law.{k}": v for k, v in (control_law or {}).items()},
-                                          **{f"env.{k}": v for k, v in (env or {}).items()})
+                                          **{f"env.{k}": v for k, v in (env or {}).items()},
+                                          **{f"init.{k}": v for k, v in (init or {}).items()})
         if mode is not None:
             deployed = resolve_init(deployed.replace(**{"init.path": os.path.abspath(directory), "init.mode": mode}))
         # Another env config builds its env (the same scene: an env field changes no weight's shape).

@@ -308,6 +308,14 @@ class InitConfig(_Config):
     # (docs/robustness/README.md, "Round 12"): it held 9 of the twelve motion and noise rows at
     # 95% or PD's level (the arm's limit 8, 1.5 8) and kept Table 4 at 100%. 0: the arm's limit.
     speed_limit_command_cap: float = 3.1
+    # Letting go of a valve out of reach (issue 47, round 14): a frozen start whose observed
+    # grip-to-handle distance (observed handle position - grip site, m) has stayed above
+    # release_distance_m for release_after_s (s) while it holds the grasp commands zero for the
+    # rest of the episode: its position actuators keep the arm where it is, so a valve that
+    # drifted away is left alone rather than knocked about in the chase. 0: off (the program
+    # without it). The online learner and adaptive starts never release: they redraw instead.
+    release_distance_m: float = 0.0
+    release_after_s: float = 0.5
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -325,6 +333,8 @@ class InitConfig(_Config):
         check_range("init.adaptive_floor", self.adaptive_floor, 0.0)
         check_range("init.speed_limit_lead_time_s", self.speed_limit_lead_time_s, 0.0, 5.0)
         check_range("init.speed_limit_command_cap", self.speed_limit_command_cap, 0.0, 100.0)
+        check_range("init.release_distance_m", self.release_distance_m, 0.0, 1.0)
+        check_range("init.release_after_s", self.release_after_s, 0.0, 60.0)
         if isinstance(self.networks, list):
             object.__setattr__(self, "networks", tuple(self.networks))
         if not isinstance(self.networks, tuple) or not all(
@@ -401,6 +411,21 @@ def deployed_command_limit(run: "RunConfig") -> float:
             and run.env.arm_speed_limit_rad_s > 0):
         return frozen_speed_limit_bound(net.command_limit, run.env.arm_action_limit, run.init.speed_limit_command_cap)
     return net.command_limit
+
+
+def release_steps(run: "RunConfig") -> int:
+    """Control steps the observed grip must stay farther than init.release_distance_m from the
+    handle before a frozen trained start lets go (init.release_after_s, at least one); 0: the
+    run never releases (the program carries no release state). Raises ConfigError for a release
+    asked of a run that is not a frozen trained start (Experiment checks before compiling)."""
+    init = run.init
+    if init.release_distance_m <= 0:
+        return 0
+    if not (init.path and init.mode == "frozen"):
+        fail("init.release_distance_m", init.release_distance_m,
+             "applies to a frozen trained start only (init.path set, init.mode 'frozen'); the online "
+             "learner and adaptive starts redraw instead of letting go. 0 turns it off")
+    return max(1, int(round(init.release_after_s / run.env.scene.ctrl_dt_s)))
 
 
 def frozen_speed_limit_bound(command_limit: float, arm_action_limit: float, cap: float = 0.0) -> float:

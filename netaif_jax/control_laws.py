@@ -313,3 +313,21 @@ def error(env, model, env_state, law_state: LawState, law: ControlLawConfig):
     if env.config.task == "turn":
         return turn_error(env, model, env_state, law_state, law)
     return full_error(env, model, env_state, law_state, law)
+
+
+# ----- letting go of a valve out of reach (init.release_distance_m, round 14) -----------------
+def observed_grip_distance_m(info) -> jax.Array:
+    """[] m: how far the observed handle is from the arm's own grip site, as the law sees it
+    (the observation's observed_handle_pos_m, noisy and filtered as the run's sensors make it)."""
+    return jnp.linalg.norm(info["observed_handle_pos_m"] - info["grip_pos_m"], axis=-1)
+
+
+def release_count(far_steps: jax.Array, distance_m: jax.Array, holding: jax.Array, distance_limit_m,
+                  after_steps) -> jax.Array:
+    """Control steps in a row the observed grip has been farther than distance_limit_m from the
+    handle while the law holds the grasp [B] int32. Once it reaches after_steps the start has let
+    go (released) and the count stays: a release lasts the episode. deploy.Release is the
+    NumPy twin."""
+    released = far_steps >= after_steps
+    far = holding & (distance_m > distance_limit_m)
+    return jnp.where(released, far_steps, jnp.where(far, far_steps + 1, 0)).astype(jnp.int32)

@@ -544,6 +544,10 @@ class Controller:
         self.finger_low, self.finger_high = (float(v) for v in action["finger_target_range_m"])
         self.initial_finger_target_m = float(action["initial_finger_target_m"])
         self.control_dt_s = float(manifest["control_dt_s"])
+        # Letting go of a valve out of reach (init.release_distance_m; files before it: off).
+        release = manifest.get("release", {})
+        self.release_distance_m = float(release.get("distance_m", 0.0))
+        self.release_after_steps = int(release.get("after_steps", 0))
         self.reset()
 
     @classmethod
@@ -572,14 +576,33 @@ class Controller:
         self.network.reset(from_export=from_export, seed=seed)
         self.law.reset()
         self.finger_target_m = self.initial_finger_target_m if finger_target_m is None else finger_target_m
+        self.far_steps, self.released_at = 0, -1
+
+    @property
+    def released(self) -> bool:
+        """Whether this episode has let go (its commands are zero from then on)."""
+        return self.release_after_steps > 0 and self.far_steps >= self.release_after_steps
 
     def error(self, observation: np.ndarray) -> np.ndarray:
         """The control law's prediction error [7] for this observation."""
         return self.law.error(observation, self.finger_target_m)
 
     def step(self, observation: np.ndarray) -> np.ndarray:
-        """One control step: observation [45] -> motor command [7]."""
+        """One control step: observation [45] -> motor command [7]. A file that may let go
+        (release.after_steps > 0) commands zero once the observed handle has stayed farther than
+        release.distance_m from the grip for that many steps (control_laws.release_count), and
+        from then on for the episode."""
         command = self.network.step(self.error(observation))
+        if self.release_after_steps > 0:
+            s = self.law.slices
+            obs = np.asarray(observation, np.float32)
+            distance = float(np.linalg.norm(obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]))
+            if not self.released:   # the turn law holds the grasp from its first step
+                self.far_steps = self.far_steps + 1 if distance > self.release_distance_m else 0
+            if self.released:
+                command = np.zeros_like(command)
+                if self.released_at < 0:
+                    self.released_at = self.network.iteration   # as rollout's net_state.iteration
         self._track(command)
         return command
 

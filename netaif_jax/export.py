@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from netaif_jax import deploy, network
-from netaif_jax.config import deployed_command_limit
+from netaif_jax.config import deployed_command_limit, release_steps
 
 UNITS = {
     "observation": "rad, rad/s, m and unit vectors in the arm base frame (field names carry units)",
@@ -141,6 +141,8 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
                                                     "essential_shrink_max", "essential_smoothing",
                                                     "essential_noise_margin", "essential_noise_window")}},
         "control_law": {"task": env_cfg.task, **run.control_law.to_dict()},
+        # init.release_distance_m of the deployed run: after_steps 0 never lets go (Controller.step).
+        "release": {"distance_m": float(run.init.release_distance_m), "after_steps": release_steps(run)},
         "kinematics": kinematics(experiment.env.mj_model, experiment.env.index),
         "observation": {"fields": [list(f) for f in OBSERVATION_FIELDS],
                         "size": sum(size for _, size in OBSERVATION_FIELDS),

@@ -25,8 +25,19 @@ from flax import struct
 
 import envs
 from netaif_jax import control_laws, metrics, network, topology
-from netaif_jax.config import (RunConfig, deployed_command_limit, n_channels, resolve_backend, resolve_init,
-                               validate_devices, validate_topology)
+from netaif_jax.config import (RunConfig, deployed_command_limit, n_channels, release_steps, resolve_backend,
+                               resolve_init, validate_devices, validate_topology)
+
+
+@struct.dataclass
+class ReleaseState:
+    """A frozen trained start's letting go (init.release_distance_m); [B] on every field."""
+
+    far_steps: jax.Array          # [B] int32, control steps in a row the observed grip was too far (control_laws.release_count)
+    released_at: jax.Array        # [B] int32, the iteration whose command was the first held at zero (-1: never)
+    # Data, not constants, so one program serves every distance and delay (a sweep may vary them).
+    distance_m: jax.Array         # [B] float32, init.release_distance_m
+    after_steps: jax.Array        # [B] int32, config.release_steps
 
 
 @struct.dataclass
@@ -41,6 +52,8 @@ class Carry:
     model_keys: jax.Array         # [B, 2] keys the per-env models are rebuilt from
     shape_ids: jax.Array          # [B] int32 handle shape of each env (so batches can be concatenated)
     law_gains: control_laws.LawGains  # [B] per field: each env's control-law gains (sweeps vary them)
+    # None unless the run may let go (config.release_steps > 0): without it the program is as it was.
+    release: Optional[ReleaseState] = None
 
 
 @struct.dataclass
@@ -57,6 +70,11 @@ class Template:
     network: network.NetworkParams
     law: control_laws.LawGains
     window_start: jax.Array
+    # A frozen start's release (init.release_distance_m, config.release_steps): [] float32 m and
+    # [] int32 steps, numbers of the template so one compiled program serves every value; None
+    # where the run never lets go.
+    release_distance_m: Optional[jax.Array] = None
+    release_after_steps: Optional[jax.Array] = None
 
 
 class ChunkOutputs(NamedTuple):
@@ -89,6 +107,8 @@ class Experiment:
         run = resolve_backend(run)  # env.backend "auto" -> what runs: checkpoints and summaries say so
         run = resolve_init(run)     # a trained start's mode -> network.redraws (config.json says so)
         self.run = run
+        # Letting go (init.release_distance_m): a static choice, checked before anything compiles.
+        self.release_steps = release_steps(run)
         self.env = env if env is not None else envs.make("valve", run.env)
         channels = n_channels()
         validate_topology(run.network, channels, channels)
@@ -131,9 +151,12 @@ class Experiment:
         params = network.make_params(run.network, topo, jax.random.PRNGKey(0))
         # A number of the template, not of the program: the speed limit's wider clip compiles nothing new.
         params = params.replace(command_limit=jnp.asarray(deployed_command_limit(run), jnp.float32))
+        steps = release_steps(run)
         return Template(network=params,
                         law=control_laws.LawGains.of(run.control_law),
-                        window_start=jnp.asarray(metrics.progress_window_start(run.iterations), jnp.int32))
+                        window_start=jnp.asarray(metrics.progress_window_start(run.iterations), jnp.int32),
+                        release_distance_m=jnp.asarray(run.init.release_distance_m, jnp.float32) if steps else None,
+                        release_after_steps=jnp.asarray(steps, jnp.int32) if steps else None)
 
     # ----- pure pieces --------------------------------------------------------------------
     def models(self, model_keys, shape_ids):
@@ -189,8 +212,18 @@ class Experiment:
         carry = Carry(env_state=env_state, net_state=net_state,
                       law_state=control_laws.init_law_state(n), last_outside=jnp.zeros(n, jnp.int32),
                       outcome=metrics.init_outcome(n, template.window_start), model_keys=model_keys, shape_ids=shape_ids,
-                      law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law))
+                      law_gains=jax.tree_util.tree_map(lambda g: jnp.broadcast_to(g, (n,)), template.law),
+                      release=self.init_release(n, template))
         return params, carry
+
+    def init_release(self, n: int, template: Template) -> Optional[ReleaseState]:
+        """The release state of n fresh envs from the template's numbers (None where the run
+        never lets go)."""
+        if not self.release_steps:
+            return None
+        return ReleaseState(far_steps=jnp.zeros(n, jnp.int32), released_at=jnp.full(n, -1, jnp.int32),
+                            distance_m=jnp.broadcast_to(template.release_distance_m, (n,)),
+                            after_steps=jnp.broadcast_to(template.release_after_steps, (n,)))
 
     def concat_trials(self, params, carry: Carry):
         """vmap(init) over T configurations -> one batch of T * envs, trial-major.
@@ -216,6 +249,18 @@ class Experiment:
             models, carry.env_state, carry.law_state, carry.law_gains)
         net_state, command = jax.vmap(network.step, in_axes=(self.params_in_axes, 0, 0, None))(
             params, carry.net_state, error, self.choices)
+        release = carry.release
+        if release is not None:   # static: a run that may let go (config.release_steps)
+            # The distance the law saw this step (its observation, before the env moves on).
+            holding = law_state.phase == len(control_laws.PHASES) - 1
+            far_steps = control_laws.release_count(
+                release.far_steps, control_laws.observed_grip_distance_m(carry.env_state.info), holding,
+                release.distance_m, release.after_steps)
+            released = far_steps >= release.after_steps
+            # Zero target deltas: the position actuators hold the arm and the fingers where they are.
+            command = jnp.where(released[:, None], 0.0, command)
+            release = release.replace(far_steps=far_steps, released_at=jnp.where(
+                released & (release.released_at < 0), net_state.iteration, release.released_at).astype(jnp.int32))
         env_state = jax.vmap(self.env.step_with, in_axes=(in_axes, 0, 0))(models, carry.env_state, command)
         error_deg = jnp.abs(env_state.info["angle_error_deg"])
         last_outside = metrics.update_last_outside(carry.last_outside, error_deg, net_state.iteration,
@@ -227,7 +272,7 @@ class Experiment:
         outcome = metrics.update_outcome(carry.outcome, error_deg, grip_distance_m, holds_grasp,
                                          net_state.iteration, self.run.grasp_lost_m)
         carry = carry.replace(env_state=env_state, net_state=net_state, law_state=law_state,
-                              last_outside=last_outside, outcome=outcome)
+                              last_outside=last_outside, outcome=outcome, release=release)
         return carry, ChunkOutputs(error_deg, net_state.resets_last)
 
     def advance(self, params, carry: Carry, n_iterations: int):
@@ -293,13 +338,18 @@ def outcome_arrays(carry: Carry, final_error_deg: np.ndarray, converged: np.ndar
                    underpowered: Optional[np.ndarray] = None) -> dict:
     """Per-env failure class (metrics.FAILURE_CLASSES index), grasp-lost iteration and max error
     from a final carry, as numpy arrays of the first n envs (default all). underpowered [n]
-    (Experiment.underpowered), where given, names the envs whose arm cannot hold itself."""
+    (Experiment.underpowered), where given, names the envs whose arm cannot hold itself. A run
+    that may let go (init.release_distance_m) adds released_at [n] (the iteration it let go, -1:
+    never)."""
     outcome = jax.tree_util.tree_map(lambda x: to_host(x)[:n], carry.outcome)
     target_deg = np.degrees(to_host(carry.env_state.info["target_angle_rad"])[:n])
-    return {"failure_class": metrics.classify_failures(final_error_deg, converged, failed, outcome.grasp_lost_at,
-                                                       outcome.max_error_deg, outcome.window_error_deg,
-                                                       target_deg, underpowered),
-            "grasp_lost_at": outcome.grasp_lost_at, "max_error_deg": outcome.max_error_deg}
+    arrays = {"failure_class": metrics.classify_failures(final_error_deg, converged, failed, outcome.grasp_lost_at,
+                                                         outcome.max_error_deg, outcome.window_error_deg,
+                                                         target_deg, underpowered),
+              "grasp_lost_at": outcome.grasp_lost_at, "max_error_deg": outcome.max_error_deg}
+    if carry.release is not None:
+        arrays["released_at"] = np.asarray(to_host(carry.release.released_at)[:n], np.int32)
+    return arrays
 
 
 def run_chunks(experiment: Experiment, key: jax.Array, progress: Optional[Any] = None,

@@ -521,8 +521,12 @@ def test_export_under_the_speed_limit_carries_the_trained_start_s_cap_lead_and_e
     (sim-to-sim of Experiment 3's rows under the robot's speed limit). A wrong field is named."""
     path = str(tmp_path / "limited.netaif")
     assert cli.main(["export", str(pipeline["out"]), "--mode", "frozen", "--env-set", "arm_speed_limit_rad_s=3.1",
+                     "--init-set", "release_distance_m=0.05", "--init-set", "release_after_s=0.5",
                      "--out", path, "--json"]) == 0
     manifest = deploy.read_artifact(path)[0]
+    # init.release_distance_m (round 14): the file lets go as the JAX start would, 50 steps of 0.01 s.
+    assert manifest["release"] == {"distance_m": pytest.approx(0.05), "after_steps": 50}
+    assert deploy.read_artifact(pipeline["artifact"])[0]["release"]["after_steps"] == 0   # off unless asked
     assert manifest["options"]["command_limit"] == pytest.approx(3.1)
     assert manifest["options"]["speed_limit_command_cap"] == pytest.approx(3.1)
     assert manifest["control_law"]["lead_time_s"] == pytest.approx(0.1)
@@ -541,3 +545,42 @@ def test_export_under_the_speed_limit_carries_the_trained_start_s_cap_lead_and_e
     capsys.readouterr()
     assert cli.main(["export", str(pipeline["out"]), "--env-set", "arm_speed_limit_rad=3.1", "--out", path]) == 2
     assert "'env.arm_speed_limit_rad' = 3.1 is not allowed" in capsys.readouterr().err
+    assert cli.main(["export", str(pipeline["out"]), "--init-set", "release_distance_m=0.05", "--out", path]) == 2
+    assert "--mode frozen" in capsys.readouterr().err
+
+
+def test_numpy_and_jax_let_go_at_the_same_step_of_a_recorded_episode(pipeline):
+    """The release (init.release_distance_m, round 14) in both runtimes: the NumPy controller on
+    a native valve that walks away (persistent walk, 0.2 m/s) lets go at the step where the JAX
+    rule (control_laws.release_count, what the rollout runs) applied to the same recorded
+    observations does, and commands zero from then on."""
+    from envs.valve.env import observation_slice
+    from envs.valve.native import NativeValve
+    controller = deploy.Controller.load(pipeline["artifact"])
+    controller.network.redraws = "off"
+    controller.release_distance_m, controller.release_after_steps = 0.05, 10
+    config = sim_to_sim.env_config(controller.manifest, "square", None, None,
+                                   {"disturbance.location_walk_speed_m_s": 0.2, "disturbance.walk_persistence_s": 1.0})
+    env = NativeValve(config)
+    observation = env.reset(5)
+    controller.reset(seed=5)
+    observations, commands = [], []
+    for _ in range(400):
+        observations.append(np.asarray(observation, np.float32).copy())
+        commands.append(controller.step(observation))
+        observation = env.step(commands[-1])
+    assert controller.released_at > controller.release_after_steps, "the valve never walked out of reach"
+    observations = jnp.asarray(np.stack(observations))
+    distances = control_laws.observed_grip_distance_m({
+        "observed_handle_pos_m": observations[:, observation_slice("observed_handle_pos_m")],
+        "grip_pos_m": observations[:, observation_slice("grip_pos_m")]})
+
+    def step(far, distance):
+        far = control_laws.release_count(far, distance, jnp.asarray(True), 0.05, 10)
+        return far, far
+    _, far = jax.lax.scan(step, jnp.asarray(0, jnp.int32), distances)
+    first = int(np.argmax(np.asarray(far) >= 10))
+    assert np.asarray(far)[first] >= 10
+    assert controller.released_at == first + 1     # the iteration count after that step, as the rollout's
+    commands = np.asarray(commands)
+    assert np.all(commands[first:] == 0) and np.abs(commands[:first]).max() > 0

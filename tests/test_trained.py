@@ -190,3 +190,32 @@ def test_bad_trained_starts_fail_before_compiling_and_name_the_field(source, tmp
     with pytest.raises(ConfigError, match="network.hidden_widths"):
         trained.check_compatible(source["networks"], RunConfig().replace(**{"network.hidden_widths": (21,),
                                                                           "network.strides": (7,)}))
+
+
+def test_a_frozen_start_lets_go_of_a_handle_that_stays_out_of_reach(source):
+    """init.release_distance_m (issue 47, round 14): once the observed handle has stayed farther
+    than the distance from the grip for init.release_after_s, a frozen start commands zero for
+    the rest of the episode. A distance never reached changes nothing, bit for bit; one always
+    exceeded lets go at the first step that completes the delay, and then the valve stays where
+    it started, 45 degrees from its goal. The distance and delay are numbers of one program."""
+    off = _deploy(source, "frozen")
+    never = _deploy(source, "frozen", **{"init.release_distance_m": 1.0})
+    assert "released_at" not in off.arrays and "released_envs" not in off.summary
+    np.testing.assert_array_equal(never.arrays["final_error_deg"], off.arrays["final_error_deg"])
+    assert np.all(never.arrays["released_at"] == -1) and never.summary["released_envs"] == 0
+    at_once = _deploy(source, "frozen", **{"init.release_distance_m": 1e-6, "init.release_after_s": 0.01})
+    # At reset the grip sits on the handle (distance ~0): the first far step is the second.
+    first = int(at_once.arrays["released_at"][0])
+    assert first in (1, 2) and list(at_once.arrays["released_at"]) == [first] * 3
+    assert list(at_once.per_env["released_at"]) == [first] * 3 and at_once.summary["released_envs"] == 3
+    np.testing.assert_allclose(at_once.arrays["final_error_deg"], 45.0, atol=0.5)
+    assert np.abs(off.arrays["final_error_deg"] - 45.0).max() > 1.0   # without it, the valve turns
+    after_three = _deploy(source, "frozen", **{"init.release_distance_m": 1e-6, "init.release_after_s": 0.03})
+    assert list(after_three.arrays["released_at"]) == [first + 2] * 3
+    for mode in ("online", "adaptive"):
+        with pytest.raises(ConfigError, match="init.release_distance_m"):
+            _deploy(source, mode, **{"init.release_distance_m": 0.05})
+    with pytest.raises(ConfigError, match="init.release_distance_m"):
+        api.run(None, progress=False, **{"envs": 3, "iterations": 100, "init.release_distance_m": 0.05})
+    with pytest.raises(ConfigError, match="init.release_after_s"):
+        InitConfig(release_after_s=-1.0)

@@ -10,8 +10,9 @@ def cmd_export(args) -> int:
     from experiments.cli.common import field_overrides
     law = field_overrides(args.law_set or [])
     env = field_overrides(args.env_set or [])
+    init = field_overrides(args.init_set or [])
     r = export_controller(args.checkpoint, args.out, args.step, args.env_index, mode=args.mode, control_law=law,
-                          env=env)
+                          env=env, init=init)
     print(json.dumps(r, indent=2, sort_keys=True) if args.json else
           f"wrote {r['artifact']} ({r['bytes']} bytes; network {r['network']['nodes']} nodes, "
           f"{r['network']['connections']} connections) from env {r['env_index']} "
@@ -60,6 +61,9 @@ def add_commands(sub) -> None:
                         help="an env field the file deploys under (e.g. arm_speed_limit_rad_s=3.1: with --mode "
                              "frozen, the speed limit's command cap and lead, as a trained start gets them; "
                              "deploy-check then runs its valve under it)")
+    export.add_argument("--init-set", dest="init_set", action="append", metavar="FIELD=VALUE",
+                        help="a trained start's init field the file deploys with, with --mode frozen (e.g. "
+                             "release_distance_m=0.05: let go of a valve that stays out of reach)")
     export.add_argument("--out", default="controller.netaif", help="the controller file (default controller.netaif)")
     export.add_argument("--json", action="store_true")
     export.set_defaults(func=cmd_export)

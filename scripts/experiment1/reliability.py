@@ -101,7 +101,10 @@ def stage_rows(result, rows, default_target_deg, default_direction):
                     "grasp_lost_at_median": float(np.median(lost[lost >= 0])) if (lost >= 0).any() else None,
                     # weights redrawn per env (NetAIF): a frozen network's are 0
                     "redraws_median": (float(np.median(result["resets_total"][index])) if "resets_total" in result
-                                       else None)})
+                                       else None),
+                    # a frozen start that may let go (init.release_distance_m): the share that did
+                    "released_fraction": (float(np.mean(result["released_at"][index] >= 0)) if "released_at" in result
+                                          else None)})
     return out
 
 
@@ -237,7 +240,7 @@ def main() -> int:
             grid_compile_s = grid.compile_s
         result = {k: np.concatenate([p[k] for p in parts]) for k in
                   ("final_error_deg", "converged", "iterations_to_convergence", "failed", "failure_class",
-                   "grasp_lost_at") + (("resets_total",) if all("resets_total" in p for p in parts) else ())}
+                   "grasp_lost_at") + tuple(k for k in ("resets_total", "released_at") if all(k in p for p in parts))}
         stage = {"label": label, "stage": name, "cells": [c.__dict__ for c in cells], "seeds": seeds,
                  "first_seed": args.first_seed, "iterations": args.iterations,
                  "rows": stage_rows(result, rows, base.env.target_deg, base.env.direction),

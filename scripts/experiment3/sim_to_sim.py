@@ -58,6 +58,8 @@ def main() -> int:
                              "(e.g. arm_speed_limit_rad_s=3.1: the trained start's cap and lead come with it; "
                              "disturbance.circle_convention=centred); recorded in each file, so its native valve "
                              "runs under them")
+    parser.add_argument("--init-set", dest="init_set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="init fields of the trained start the files deploy as (e.g. release_distance_m=0.05)")
     parser.add_argument("--tag", default="", help="a name for this law or env in the file names")
     parser.add_argument("--networks", default="", metavar="I,J,K",
                         help="init.networks: the stored networks to pick from (e.g. a validation's choice, "
@@ -87,7 +89,9 @@ def main() -> int:
             from envs.config_util import parse_value
             law = {k: parse_value(v) for k, _, v in (a.partition("=") for a in args.law_set)}
             env = {k: parse_value(v) for k, _, v in (a.partition("=") for a in args.env_set)}
-            api.export_controller(args.trained, path, env_index=index, mode=args.mode, control_law=law, env=env)
+            init = {k: parse_value(v) for k, _, v in (a.partition("=") for a in args.init_set)}
+            api.export_controller(args.trained, path, env_index=index, mode=args.mode, control_law=law, env=env,
+                                  init=init)
         files[shape] = path
     from experiments import sim_to_sim
     from netaif_jax import metrics
@@ -105,11 +109,13 @@ def main() -> int:
                                               env_overrides=row_overrides(test, value))
             per_shape[shape] = {"final_error_deg": summary["per_episode_final_error_deg"],
                                 "resets": summary["per_episode_resets"], "accuracy_pct": summary["accuracy_pct"],
+                                "released_at": summary["per_episode_released_at"],
                                 "converged_fraction": summary["converged_fraction"]}
         errors = np.concatenate([np.asarray(r["final_error_deg"]) for r in per_shape.values()])
         target = 45.0
         converged = int(np.sum(errors <= 0.5))
         record = {"test": test, "value": value, "mode": args.mode, "law_set": args.law_set, "env_set": args.env_set,
+                  "init_set": args.init_set,
                   "episodes_per_shape": args.episodes,
                   "first_seed": args.first_seed, "iterations": args.iterations, "per_shape": per_shape,
                   "accuracy_pct": metrics.accuracy_pct(errors, target),
