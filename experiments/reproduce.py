@@ -153,7 +153,8 @@ class NetaifGrid:
 
     def __init__(self, cfg: ReproduceConfig, base: RunConfig, batch_envs: int, log, counters: Optional[dict] = None):
         self.cfg = cfg
-        self.run = netaif_run_config(cfg, base, batch_envs)
+        from netaif_jax.trained import resolve_networks   # a folder's validated networks, named in the run
+        self.run = resolve_networks(netaif_run_config(cfg, base, batch_envs))
         self.experiment = grid_experiment_class()(self.run)
         self.experiment.law_by_filter = law_by_filter_applies(base)
         self.batch_envs = batch_envs

@@ -96,6 +96,7 @@ def run(config: Union[None, str, dict, Any] = None, *, out: Optional[str] = None
     prepare = None
     if run_config.init.path:
         from netaif_jax import trained
+        run_config = trained.resolve_networks(run_config)   # a folder's validated networks (deployment.json)
         networks, prepare_for = trained.loader(run_config)
         # Init gives env i the shape default_shape_ids(n)[i]; the record names the networks it gets.
         chosen = trained.assign(networks, np.asarray(experiment.env.default_shape_ids(run_config.envs)),

@@ -290,6 +290,11 @@ class InitConfig(_Config):
     # empty: all of them). A validation step that picked networks names them here
     # (scripts/experiment3/select_networks.py), so the run's config says which networks it deployed.
     networks: Tuple[int, ...] = ()
+    # Empty networks with this on: the networks the trained folder's deployment.json names (the
+    # validation that chose them, scripts/experiment3/select_networks.py --deployment), resolved into
+    # init.networks before the run starts (trained.resolve_networks), so config.json says which
+    # ran. False, or a folder without the file: all stored networks.
+    networks_from_deployment: bool = True
     # A trained start takes the control law chosen for the filter it runs with, so a user who
     # sets a Table 6 row's filter gets that row's law without knowing the option: under
     # Kalman + low-pass (filter case C), CASE_C_LAW (grasp trust 1, 1 and angle gain 0.35), each
@@ -319,6 +324,8 @@ class InitConfig(_Config):
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
+        if not isinstance(self.networks_from_deployment, bool):
+            fail("init.networks_from_deployment", self.networks_from_deployment, "must be true or false")
         if not isinstance(self.law_by_filter, bool):
             fail("init.law_by_filter", self.law_by_filter, "must be true or false")
         if not isinstance(self.path, str):

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import Dict, Optional, Sequence
+from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -127,6 +127,38 @@ def _from_controller(path: str) -> TrainedNetworks:
                            np.asarray([shape_id], np.int32), config, source)
 
 
+# A trained run folder's validated choice of networks: {"init_networks": [i, ...], "rule": ...,
+# ...}, written by scripts/experiment3/select_networks.py --deployment (and by hand, with its
+# record, where a later round chose). RunConfig.init.networks_from_deployment reads it.
+DEPLOYMENT_FILE = "deployment.json"
+
+
+def deployment_networks(path: str) -> Tuple[int, ...]:
+    """The stored networks the folder's deployment.json names (empty: no file, or a file)."""
+    import json
+    file = os.path.join(path, DEPLOYMENT_FILE) if os.path.isdir(path) else ""
+    if not file or not os.path.exists(file):
+        return ()
+    with open(file) as f:
+        record = json.load(f)
+    chosen = record.get("init_networks")
+    if not isinstance(chosen, list) or not chosen or not all(isinstance(i, int) and i >= 0 for i in chosen):
+        raise ConfigError(f"{file}: 'init_networks' must be a non-empty list of stored network indices, "
+                          f"got {chosen!r}")
+    return tuple(chosen)
+
+
+def resolve_networks(run: RunConfig) -> RunConfig:
+    """`run` with init.networks filled in from its trained folder's deployment.json, where the
+    run names none and init.networks_from_deployment is on (the default); unchanged otherwise.
+    Every runner starts through it (loader), and api.run writes the result into config.json."""
+    init = run.init
+    if not init.path or init.networks or not init.networks_from_deployment:
+        return run
+    chosen = deployment_networks(init.path)
+    return run.replace(**{"init.networks": chosen}) if chosen else run
+
+
 def check_compatible(trained: TrainedNetworks, run: RunConfig) -> None:
     """The run must read the stored weights as the training run did: same wiring and scales."""
     for name in TRAINED_NETWORK_FIELDS:
@@ -222,7 +254,9 @@ def chosen_record(trained: TrainedNetworks, chosen: np.ndarray) -> Dict:
 def loader(run: RunConfig):
     """The stored networks of run.init.path, checked against `run`, and a `prepare(params,
     carry)` for rollout.run_chunks that gives each env its assigned network by the carry's
-    shape ids: the one way every runner (api.run, the grid runner, plant_change) starts."""
+    shape ids: the one way every runner (api.run, the grid runner, plant_change) starts. The
+    networks assigned are init.networks, or the folder's deployment.json (resolve_networks)."""
+    run = resolve_networks(run)
     networks = load(run.init.path)
     check_compatible(networks, run)
 

@@ -219,3 +219,29 @@ def test_a_frozen_start_lets_go_of_a_handle_that_stays_out_of_reach(source):
         api.run(None, progress=False, **{"envs": 3, "iterations": 100, "init.release_distance_m": 0.05})
     with pytest.raises(ConfigError, match="init.release_after_s"):
         InitConfig(release_after_s=-1.0)
+
+
+def test_a_folder_s_validated_networks_are_its_default_and_the_run_names_them(source, tmp_path):
+    """A trained folder's deployment.json (the networks a validation chose, issue 47) is what a
+    start from it deploys when init.networks names none: resolved into init.networks before the
+    run, so its config says which ran. init.networks given, or networks_from_deployment off,
+    wins; a broken file is named."""
+    import shutil
+    folder = str(tmp_path / "validated")
+    shutil.copytree(source["run_dir"], folder)
+    worse = int(np.argmax(source["networks"].final_error_deg))   # not best_per_shape's own pick
+    assert worse != int(np.argmin(source["networks"].final_error_deg))
+    with open(os.path.join(folder, trained.DEPLOYMENT_FILE), "w") as f:
+        json.dump({"init_networks": [worse], "rule": "a test's choice"}, f)
+    run = RunConfig().replace(**{"init.path": folder})
+    assert trained.resolve_networks(run).init.networks == (worse,)
+    assert trained.resolve_networks(run.replace(**{"init.networks": [1 - worse]})).init.networks == (1 - worse,)
+    assert trained.resolve_networks(run.replace(**{"init.networks_from_deployment": False})).init.networks == ()
+    assert trained.resolve_networks(RunConfig().replace(**{"init.path": source["run_dir"]})).init.networks == ()
+    result = _deploy(source, "frozen", path=folder)
+    assert result.config.init.networks == (worse,)
+    assert result.config.init.source["networks_used_indices"] == [worse]
+    with open(os.path.join(folder, trained.DEPLOYMENT_FILE), "w") as f:
+        json.dump({"init_networks": "all"}, f)
+    with pytest.raises(ConfigError, match="init_networks"):
+        trained.resolve_networks(run)
