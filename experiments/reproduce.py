@@ -27,7 +27,7 @@ import numpy as np
 
 from envs.config_util import ConfigError
 from envs.valve.config import CASES, SHAPES, ValveConfig
-from netaif_jax.config import CASE_C_LAW, RunConfig, law_by_filter_applies
+from netaif_jax.config import CASE_C_LAW, RunConfig, law_by_filter_applies, release_steps
 from sweeps import bisection
 from experiments.protocol import (  # noqa: F401 (the protocol's names, as reproduce.X for scripts)
     SIZES, FILTER_CASES, TESTS, TEST_GRID, DISTURBANCE_FIELD, ReproduceConfig, preset, Cell, fig6_cells,
@@ -466,7 +466,9 @@ def trained_fingerprint(grid: "NetaifGrid") -> str:
     --trained-modes, --trained-networks or case-C law thus names other stages: recomputed, never
     read from the old ones."""
     from envs.config_util import non_default
-    record = {"run": non_default(grid.run), "source": grid.trained.source}
+    record = {"run": non_default(grid.run), "source": grid.trained.source,
+              # its release, at defaults too (round 14 made it the default: stages before it ran without)
+              "release": {"distance_m": grid.run.init.release_distance_m, "after_steps": release_steps(grid.run)}}
     if grid.experiment.law_by_filter:   # the law its case-C envs get (set per env, not in grid.run)
         record["case_c_law"] = CASE_C_LAW
     digest = hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode())

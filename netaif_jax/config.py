@@ -317,9 +317,12 @@ class InitConfig(_Config):
     # grip-to-handle distance (observed handle position - grip site, m) has stayed above
     # release_distance_m for release_after_s (s) while it holds the grasp commands zero for the
     # rest of the episode: its position actuators keep the arm where it is, so a valve that
-    # drifted away is left alone rather than knocked about in the chase. 0: off (the program
-    # without it). The online learner and adaptive starts never release: they redraw instead.
-    release_distance_m: float = 0.0
+    # drifted away is left alone rather than knocked about in the chase. 5 cm for 0.5 s, chosen
+    # by round 14's rule, written before its runs (docs/robustness/README.md, "Round 14"): it held
+    # 10 of the twelve motion and noise rows at 95% or PD's level (off 8, 10 cm 9), lost none,
+    # and kept Table 4 at 100%. 0: off (the program without it). Only a frozen trained start
+    # lets go: the online learner and adaptive starts redraw instead, whatever this says.
+    release_distance_m: float = 0.05
     release_after_s: float = 0.5
     source: Dict = dataclasses.field(default_factory=dict)
 
@@ -423,15 +426,11 @@ def deployed_command_limit(run: "RunConfig") -> float:
 def release_steps(run: "RunConfig") -> int:
     """Control steps the observed grip must stay farther than init.release_distance_m from the
     handle before a frozen trained start lets go (init.release_after_s, at least one); 0: the
-    run never releases (the program carries no release state). Raises ConfigError for a release
-    asked of a run that is not a frozen trained start (Experiment checks before compiling)."""
+    run never releases (the program carries no release state): the online learner, adaptive
+    and online starts (they redraw instead), and init.release_distance_m 0."""
     init = run.init
-    if init.release_distance_m <= 0:
+    if init.release_distance_m <= 0 or not (init.path and init.mode == "frozen"):
         return 0
-    if not (init.path and init.mode == "frozen"):
-        fail("init.release_distance_m", init.release_distance_m,
-             "applies to a frozen trained start only (init.path set, init.mode 'frozen'); the online "
-             "learner and adaptive starts redraw instead of letting go. 0 turns it off")
     return max(1, int(round(init.release_after_s / run.env.scene.ctrl_dt_s)))
 
 

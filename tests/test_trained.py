@@ -198,7 +198,8 @@ def test_a_frozen_start_lets_go_of_a_handle_that_stays_out_of_reach(source):
     the rest of the episode. A distance never reached changes nothing, bit for bit; one always
     exceeded lets go at the first step that completes the delay, and then the valve stays where
     it started, 45 degrees from its goal. The distance and delay are numbers of one program."""
-    off = _deploy(source, "frozen")
+    assert InitConfig().release_distance_m == 0.05 and InitConfig().release_after_s == 0.5   # round 14's
+    off = _deploy(source, "frozen", **{"init.release_distance_m": 0.0})
     never = _deploy(source, "frozen", **{"init.release_distance_m": 1.0})
     assert "released_at" not in off.arrays and "released_envs" not in off.summary
     np.testing.assert_array_equal(never.arrays["final_error_deg"], off.arrays["final_error_deg"])
@@ -212,11 +213,15 @@ def test_a_frozen_start_lets_go_of_a_handle_that_stays_out_of_reach(source):
     assert np.abs(off.arrays["final_error_deg"] - 45.0).max() > 1.0   # without it, the valve turns
     after_three = _deploy(source, "frozen", **{"init.release_distance_m": 1e-6, "init.release_after_s": 0.03})
     assert list(after_three.arrays["released_at"]) == [first + 2] * 3
-    for mode in ("online", "adaptive"):
-        with pytest.raises(ConfigError, match="init.release_distance_m"):
-            _deploy(source, mode, **{"init.release_distance_m": 0.05})
+    # Only a frozen start lets go: the online learner and the redrawing starts carry no release.
+    from netaif_jax.config import release_steps
+    assert release_steps(resolve_init(RunConfig().replace(**{"init.path": "x"}))) == 50   # 0.5 s of 0.01 s steps
+    for fields in ({}, {"init.path": "x", "init.mode": "online"}, {"init.path": "x", "init.mode": "adaptive"},
+                   {"init.path": "x", "init.release_distance_m": 0.0}):
+        assert release_steps(resolve_init(RunConfig().replace(**fields))) == 0
+    assert "released_at" not in _deploy(source, "adaptive").arrays
     with pytest.raises(ConfigError, match="init.release_distance_m"):
-        api.run(None, progress=False, **{"envs": 3, "iterations": 100, "init.release_distance_m": 0.05})
+        InitConfig(release_distance_m=-0.01)
     with pytest.raises(ConfigError, match="init.release_after_s"):
         InitConfig(release_after_s=-1.0)
 
