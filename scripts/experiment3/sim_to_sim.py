@@ -63,7 +63,7 @@ def main() -> int:
     parser.add_argument("--tag", default="", help="a name for this law or env in the file names")
     parser.add_argument("--networks", default="", metavar="I,J,K",
                         help="init.networks: the stored networks to pick from (e.g. a validation's choice, "
-                             "scripts/experiment3/select_networks.py); default all")
+                             "scripts/experiment3/select_networks.py); default: the folder's deployment.json, else all")
     parser.add_argument("--episodes", type=int, default=32, help="per shape and row")
     parser.add_argument("--iterations", type=int, default=2000)
     parser.add_argument("--first-seed", dest="first_seed", type=int, default=0)
@@ -84,7 +84,8 @@ def main() -> int:
         if not os.path.exists(path):
             from netaif_jax import api, trained
             networks = trained.load(args.trained)
-            allowed = tuple(int(i) for i in args.networks.split(",") if i.strip())
+            # --networks, else the folder's validated choice (deployment.json), as a start from it takes
+            allowed = tuple(int(i) for i in args.networks.split(",") if i.strip()) or trained.deployment_networks(args.trained)
             index = int(trained.assign(networks, np.asarray([shape_id]), "best_per_shape", allowed)[0])
             from envs.config_util import parse_value
             law = {k: parse_value(v) for k, _, v in (a.partition("=") for a in args.law_set)}
