@@ -13,6 +13,8 @@ mkdir -p runs/queue
 tree="${NETAIF_QUEUE_TREE:-/work/queue-tree}"
 scripts/queue/worktree.sh "$tree"       # committed code only: edits here never reach a running job
 cd "$tree"
+# NETAIF_QUEUE_LANES="2": only those lanes (one restarted from newer code, from a tree of its own,
+# beside a queue that still runs the others).
 PYTHONPATH="$tree" nohup scripts/queue/lowprio.sh python scripts/queue/run_queue.py scripts/queue/jobs.json \
-  >> runs/queue/queue.log 2>&1 &
+  ${NETAIF_QUEUE_LANES:+--lanes $NETAIF_QUEUE_LANES} >> runs/queue/queue.log 2>&1 &
 echo "queue started from $tree (pid $!); stop it with: touch runs/queue/STOP"

@@ -79,7 +79,9 @@ def lane(core, jobs, segment_s: float) -> None:
                     break
 
 
-def main(path: str) -> int:
+def main(path: str, lanes=None) -> int:
+    """Runs the lanes of the jobs file at `path` (only those indexed in `lanes`, if given: a lane
+    restarted from newer code beside a queue still running the others)."""
     with open(path) as f:
         spec = json.load(f)
     os.makedirs(os.path.join(STATE, "done"), exist_ok=True)
@@ -88,7 +90,7 @@ def main(path: str) -> int:
     pinned = int(spec.get("pinned", len(spec["lanes"])))
     threads = [threading.Thread(target=lane, args=(cores[i % len(cores)] if i < pinned else None, jobs,
                                                    float(spec.get("segment_s", 840))))
-               for i, jobs in enumerate(spec["lanes"])]
+               for i, jobs in enumerate(spec["lanes"]) if lanes is None or i in lanes]
     for t in threads:
         t.start()
     for t in threads:
@@ -97,4 +99,9 @@ def main(path: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1]))
+    import argparse
+    parser = argparse.ArgumentParser(description="the long-job queue (see the module's docstring)")
+    parser.add_argument("jobs", help="the jobs file (scripts/queue/jobs.json)")
+    parser.add_argument("--lanes", type=int, nargs="*", default=None, help="run only these lanes (indices)")
+    args = parser.parse_args()
+    sys.exit(main(args.jobs, args.lanes))
