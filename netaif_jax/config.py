@@ -21,6 +21,7 @@ OUTPUT_MAPPINGS = ("clip", "tanh", "none")
 ESSENTIAL_TESTS = ("none", "network", "channel")
 REDRAWS = ("on", "essential", "off")
 INIT_ASSIGNMENTS = ("own_index", "best_per_shape", "best", "sample_per_shape")
+RELEASE_READS = ("observed", "law")
 INIT_MODES = ("frozen", "adaptive", "online")
 
 
@@ -317,13 +318,19 @@ class InitConfig(_Config):
     # grip-to-handle distance (observed handle position - grip site, m) has stayed above
     # release_distance_m for release_after_s (s) while it holds the grasp commands zero for the
     # rest of the episode: its position actuators keep the arm where it is, so a valve that
-    # drifted away is left alone rather than knocked about in the chase. 5 cm for 0.5 s, chosen
-    # by round 14's rule, written before its runs (docs/robustness/README.md, "Round 14"): it held
-    # 10 of the twelve motion and noise rows at 95% or PD's level (off 8, 10 cm 9), lost none,
-    # and kept Table 4 at 100%. 0: off (the program without it). Only a frozen trained start
-    # lets go: the online learner and adaptive starts redraw instead, whatever this says.
+    # drifted away is left alone rather than knocked about in the chase. 5 cm, chosen by round
+    # 14's rule, written before its runs (docs/robustness/README.md, "Round 14"): it held 10 of
+    # the twelve motion and noise rows at 95% or PD's level (off 8, 10 cm 9), lost none, and
+    # kept Table 4 at 100%; after 0.2 s, round 15's (R 11 against 10 at 0.5 s). 0: off (the
+    # program without it). Only a frozen trained start lets go: the online learner and
+    # adaptive starts redraw instead, whatever this says.
     release_distance_m: float = 0.05
-    release_after_s: float = 0.5
+    release_after_s: float = 0.2
+    # Which distance the release reads: "observed" (the observed handle position - grip site) or
+    # "law" (the law's own estimate of the handle, control_laws.held_pose's grasp-trust blend:
+    # (1 - grasp_position_trust) x the observed distance, so case C's law, which trusts the grip,
+    # never lets go on sensor noise alone).
+    release_reads: str = "observed"
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
@@ -345,6 +352,7 @@ class InitConfig(_Config):
         check_range("init.speed_limit_command_cap", self.speed_limit_command_cap, 0.0, 100.0)
         check_range("init.release_distance_m", self.release_distance_m, 0.0, 1.0)
         check_range("init.release_after_s", self.release_after_s, 0.0, 60.0)
+        check_choice("init.release_reads", self.release_reads, RELEASE_READS)
         if isinstance(self.networks, list):
             object.__setattr__(self, "networks", tuple(self.networks))
         if not isinstance(self.networks, tuple) or not all(

@@ -322,6 +322,14 @@ def observed_grip_distance_m(info) -> jax.Array:
     return jnp.linalg.norm(info["observed_handle_pos_m"] - info["grip_pos_m"], axis=-1)
 
 
+def release_distance_m(info, grasp_position_trust, reads: str) -> jax.Array:
+    """[] m, the distance a release reads: the observed one ("observed"), or the law's ("law"):
+    held_pose's handle estimate blends the observed handle with the grip site by the grasp's
+    position trust, so its distance from the grip is (1 - trust) x the observed one."""
+    distance = observed_grip_distance_m(info)
+    return distance if reads == "observed" else (1.0 - grasp_position_trust) * distance
+
+
 def release_count(far_steps: jax.Array, distance_m: jax.Array, holding: jax.Array, distance_limit_m,
                   after_steps) -> jax.Array:
     """Control steps in a row the observed grip has been farther than distance_limit_m from the

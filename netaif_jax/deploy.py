@@ -548,6 +548,7 @@ class Controller:
         release = manifest.get("release", {})
         self.release_distance_m = float(release.get("distance_m", 0.0))
         self.release_after_steps = int(release.get("after_steps", 0))
+        self.release_reads = str(release.get("reads", "observed"))   # control_laws.release_distance_m
         self.reset()
 
     @classmethod
@@ -597,6 +598,8 @@ class Controller:
             s = self.law.slices
             obs = np.asarray(observation, np.float32)
             distance = float(np.linalg.norm(obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]))
+            if self.release_reads == "law":   # the law's handle estimate: the grasp-trust blend
+                distance = float(np.float32(1.0 - self.law.grasp_position_trust) * np.float32(distance))
             if not self.released:   # the turn law holds the grasp from its first step
                 self.far_steps = self.far_steps + 1 if distance > self.release_distance_m else 0
             if self.released:

@@ -142,7 +142,8 @@ def controller_artifact(experiment, params, carry, env_index: int, source: dict)
                                                     "essential_noise_margin", "essential_noise_window")}},
         "control_law": {"task": env_cfg.task, **run.control_law.to_dict()},
         # init.release_distance_m of the deployed run: after_steps 0 never lets go (Controller.step).
-        "release": {"distance_m": float(run.init.release_distance_m), "after_steps": release_steps(run)},
+        "release": {"distance_m": float(run.init.release_distance_m), "after_steps": release_steps(run),
+                    "reads": run.init.release_reads},
         "kinematics": kinematics(experiment.env.mj_model, experiment.env.index),
         "observation": {"fields": [list(f) for f in OBSERVATION_FIELDS],
                         "size": sum(size for _, size in OBSERVATION_FIELDS),

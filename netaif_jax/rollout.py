@@ -254,7 +254,8 @@ class Experiment:
             # The distance the law saw this step (its observation, before the env moves on).
             holding = law_state.phase == len(control_laws.PHASES) - 1
             far_steps = control_laws.release_count(
-                release.far_steps, control_laws.observed_grip_distance_m(carry.env_state.info), holding,
+                release.far_steps, control_laws.release_distance_m(
+                    carry.env_state.info, carry.law_gains.grasp_position_trust, self.run.init.release_reads), holding,
                 release.distance_m, release.after_steps)
             released = far_steps >= release.after_steps
             # Zero target deltas: the position actuators hold the arm and the fingers where they are.

@@ -525,7 +525,7 @@ def test_export_under_the_speed_limit_carries_the_trained_start_s_cap_lead_and_e
                      "--out", path, "--json"]) == 0
     manifest = deploy.read_artifact(path)[0]
     # init.release_distance_m (round 14): the file lets go as the JAX start would, 50 steps of 0.01 s.
-    assert manifest["release"] == {"distance_m": pytest.approx(0.05), "after_steps": 50}
+    assert manifest["release"]["distance_m"] == pytest.approx(0.05) and manifest["release"]["after_steps"] == 50
     assert deploy.read_artifact(pipeline["artifact"])[0]["release"]["after_steps"] == 0   # off unless asked
     assert manifest["options"]["command_limit"] == pytest.approx(3.1)
     assert manifest["options"]["speed_limit_command_cap"] == pytest.approx(3.1)
@@ -556,31 +556,34 @@ def test_numpy_and_jax_let_go_at_the_same_step_of_a_recorded_episode(pipeline):
     observations does, and commands zero from then on."""
     from envs.valve.env import observation_slice
     from envs.valve.native import NativeValve
-    controller = deploy.Controller.load(pipeline["artifact"])
-    controller.network.redraws = "off"
-    controller.release_distance_m, controller.release_after_steps = 0.05, 10
-    config = sim_to_sim.env_config(controller.manifest, "square", None, None,
-                                   {"disturbance.location_walk_speed_m_s": 0.2, "disturbance.walk_persistence_s": 1.0})
-    env = NativeValve(config)
-    observation = env.reset(5)
-    controller.reset(seed=5)
-    observations, commands = [], []
-    for _ in range(400):
-        observations.append(np.asarray(observation, np.float32).copy())
-        commands.append(controller.step(observation))
-        observation = env.step(commands[-1])
-    assert controller.released_at > controller.release_after_steps, "the valve never walked out of reach"
-    observations = jnp.asarray(np.stack(observations))
-    distances = control_laws.observed_grip_distance_m({
-        "observed_handle_pos_m": observations[:, observation_slice("observed_handle_pos_m")],
-        "grip_pos_m": observations[:, observation_slice("grip_pos_m")]})
+    config = None
+    for reads, trust in (("observed", 0.0), ("law", 0.5)):   # init.release_reads: the law's estimate too
+        controller = deploy.Controller.load(pipeline["artifact"])
+        controller.network.redraws = "off"
+        controller.release_distance_m, controller.release_after_steps, controller.release_reads = 0.05, 10, reads
+        controller.law.grasp_position_trust = trust
+        config = config or sim_to_sim.env_config(controller.manifest, "square", None, None, {
+            "disturbance.location_walk_speed_m_s": 0.2, "disturbance.walk_persistence_s": 1.0})
+        env = NativeValve(config)
+        observation = env.reset(5)
+        controller.reset(seed=5)
+        observations, commands = [], []
+        for _ in range(400):
+            observations.append(np.asarray(observation, np.float32).copy())
+            commands.append(controller.step(observation))
+            observation = env.step(commands[-1])
+        assert controller.released_at > controller.release_after_steps, "the valve never walked out of reach"
+        observations = jnp.asarray(np.stack(observations))
+        distances = control_laws.release_distance_m({
+            "observed_handle_pos_m": observations[:, observation_slice("observed_handle_pos_m")],
+            "grip_pos_m": observations[:, observation_slice("grip_pos_m")]}, jnp.float32(trust), reads)
 
-    def step(far, distance):
-        far = control_laws.release_count(far, distance, jnp.asarray(True), 0.05, 10)
-        return far, far
-    _, far = jax.lax.scan(step, jnp.asarray(0, jnp.int32), distances)
-    first = int(np.argmax(np.asarray(far) >= 10))
-    assert np.asarray(far)[first] >= 10
-    assert controller.released_at == first + 1     # the iteration count after that step, as the rollout's
-    commands = np.asarray(commands)
-    assert np.all(commands[first:] == 0) and np.abs(commands[:first]).max() > 0
+        def step(far, distance):
+            far = control_laws.release_count(far, distance, jnp.asarray(True), 0.05, 10)
+            return far, far
+        _, far = jax.lax.scan(step, jnp.asarray(0, jnp.int32), distances)
+        first = int(np.argmax(np.asarray(far) >= 10))
+        assert np.asarray(far)[first] >= 10
+        assert controller.released_at == first + 1     # the iteration count after that step, as the rollout's
+        commands = np.asarray(commands)
+        assert np.all(commands[first:] == 0) and np.abs(commands[:first]).max() > 0

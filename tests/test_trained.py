@@ -198,7 +198,7 @@ def test_a_frozen_start_lets_go_of_a_handle_that_stays_out_of_reach(source):
     the rest of the episode. A distance never reached changes nothing, bit for bit; one always
     exceeded lets go at the first step that completes the delay, and then the valve stays where
     it started, 45 degrees from its goal. The distance and delay are numbers of one program."""
-    assert InitConfig().release_distance_m == 0.05 and InitConfig().release_after_s == 0.5   # round 14's
+    assert InitConfig().release_distance_m == 0.05 and InitConfig().release_after_s == 0.2   # rounds 14-15
     off = _deploy(source, "frozen", **{"init.release_distance_m": 0.0})
     never = _deploy(source, "frozen", **{"init.release_distance_m": 1.0})
     assert "released_at" not in off.arrays and "released_envs" not in off.summary
@@ -213,9 +213,17 @@ def test_a_frozen_start_lets_go_of_a_handle_that_stays_out_of_reach(source):
     assert np.abs(off.arrays["final_error_deg"] - 45.0).max() > 1.0   # without it, the valve turns
     after_three = _deploy(source, "frozen", **{"init.release_distance_m": 1e-6, "init.release_after_s": 0.03})
     assert list(after_three.arrays["released_at"]) == [first + 2] * 3
+    # init.release_reads "law": the law's own handle estimate, which a law that trusts the grip
+    # (case C's) puts on the grip, so it never lets go; under the default law it is the observed.
+    law_at_once = {"init.release_distance_m": 1e-6, "init.release_after_s": 0.01, "init.release_reads": "law"}
+    assert list(_deploy(source, "frozen", **law_at_once).arrays["released_at"]) == [first] * 3
+    trusting = _deploy(source, "frozen", **law_at_once, **{"control_law.grasp_position_trust": 1.0})
+    assert list(trusting.arrays["released_at"]) == [-1, -1, -1]
+    with pytest.raises(ConfigError, match="init.release_reads"):
+        InitConfig(release_reads="guess")
     # Only a frozen start lets go: the online learner and the redrawing starts carry no release.
     from netaif_jax.config import release_steps
-    assert release_steps(resolve_init(RunConfig().replace(**{"init.path": "x"}))) == 50   # 0.5 s of 0.01 s steps
+    assert release_steps(resolve_init(RunConfig().replace(**{"init.path": "x"}))) == 20   # 0.2 s of 0.01 s steps
     for fields in ({}, {"init.path": "x", "init.mode": "online"}, {"init.path": "x", "init.mode": "adaptive"},
                    {"init.path": "x", "init.release_distance_m": 0.0}):
         assert release_steps(resolve_init(RunConfig().replace(**fields))) == 0
