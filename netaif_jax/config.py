@@ -329,8 +329,10 @@ class InitConfig(_Config):
     # Which distance the release reads: "observed" (the observed handle position - grip site) or
     # "law" (the law's own estimate of the handle, control_laws.held_pose's grasp-trust blend:
     # (1 - grasp_position_trust) x the observed distance, so case C's law, which trusts the grip,
-    # never lets go on sensor noise alone).
-    release_reads: str = "observed"
+    # never lets go on sensor noise alone). "law", chosen by round 16's rule, written before its
+    # runs (docs/robustness/README.md, "Round 16"): the same rows held, and location noise C back
+    # at 100.0% (57.9% reading the observed distance).
+    release_reads: str = "law"
     source: Dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):

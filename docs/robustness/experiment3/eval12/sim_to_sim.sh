@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Sim-to-sim of eval12's defaults: the files `netaif export --mode frozen` writes from the folder
+# Sim-to-sim at the defaults (eval12 and eval13 run it): the files `netaif export --mode frozen` writes from the folder
 # (its deployment.json's networks, round 14's release, under the speed limit), NumPy runtime on
 # native MuJoCo, seeds 0+, 32 episodes per shape on each motion row (16 on the noise rows).
 # Resumable: a written row is skipped.
