@@ -4,7 +4,7 @@
 
 For every stage file (LABEL__STAGE.json) and row: envs and distinct episodes, the paper's accuracy (100 (1 - mean
 |error| / 45°)) with a 95% interval (normal approximation on the pooled mean error), the
-converged share with its Wilson interval, the median redraws per env and the largest failure
+converged share with its Wilson interval, the median redraws per env, the share that let go and the largest failure
 class; then one column per label with a mark where accuracy >= 95% (Tables 5-6's criterion).
 """
 
@@ -54,6 +54,15 @@ def pooled(rows, distinct=None):
         converged / n, (low, high), redraws, (worst, failures[worst])
 
 
+def released_share(rows):
+    """The share of the rows' envs that let go (a frozen start's init.release_distance_m), by
+    envs; None where a row did not record it (no release, or an older stage file)."""
+    released = [r.get("released_fraction") for r in rows]
+    if any(x is None for x in released):
+        return None
+    return sum(x * r["envs"] for x, r in zip(released, rows)) / sum(r["envs"] for r in rows)
+
+
 def distinct_episodes(rows):
     """(count or None, text): the n a row's interval rests on, its distinct episodes summed over
     shapes. Stage files record them (reliability.py's distinct_episodes); in files written before
@@ -82,6 +91,7 @@ def _merge_block_rows(rows):
                   error_sd_deg=sd, converged_fraction=sum(r["converged_fraction"] * r["envs"] for r in rows) / n,
                   failure_classes={k: sum(r["failure_classes"][k] * r["envs"] for r in rows) / n
                                    for k in rows[0]["failure_classes"]})
+    merged["released_fraction"] = released_share(rows)
     redraws = [r.get("redraws_median") for r in rows]
     merged["redraws_median"] = None if any(x is None for x in redraws) else float(sorted(redraws)[len(redraws) // 2])
     if all("distinct_final_errors_deg" in r for r in rows):
@@ -139,8 +149,8 @@ def main() -> int:
     if args.pool_blocks:
         stages = pool_blocks(stages)
     lines = ["| protocol | stage | row | envs | distinct episodes | accuracy [95% CI] | converged [95% Wilson] | "
-             "redraws (median) | largest failure | backend |",
-             "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+             "redraws (median) | let go | largest failure | backend |",
+             "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
     held = {}
     for stage in stages:
         cells = {}
@@ -156,6 +166,9 @@ def main() -> int:
             count, distinct = distinct_episodes(rows)
             n, acc, (alow, ahigh), conv, (clow, chigh), redraws, (worst, share) = pooled(rows, count)
             red = "-" if redraws is None else f"{redraws:.0f}"
+            # a frozen start's release (init.release_distance_m): the share of envs that let go
+            released = released_share(rows)
+            let_go = "-" if released is None else f"{100 * released:.0f}%"
             # One episode per shape: the row is deterministic, its numbers exact for these
             # episodes, and an interval over copies would be a false precision.
             one = count == len(rows)
@@ -163,7 +176,7 @@ def main() -> int:
             wilson = "one episode per shape" if one else f"{100 * clow:.1f}, {100 * chigh:.1f}"
             lines.append(f"| {stage['label']} | {stage['stage']} | {key} | {n} | {distinct} | "
                          f"{acc:.1f}% [{interval}] | "
-                         f"{100 * conv:.1f}% [{wilson}] | {red} | {worst} {100 * share:.0f}% | "
+                         f"{100 * conv:.1f}% [{wilson}] | {red} | {let_go} | {worst} {100 * share:.0f}% | "
                          f"{stage.get('backend', '?')} |")
             test = rows[0].get("test")
             if test in PAPER and abs(rows[0]["test_value"] - PAPER[test]) < 1e-12:
