@@ -215,7 +215,10 @@ def format_rows(summary: dict) -> str:
 def format_table(summary: dict) -> str:
     """format_rows plus the network's size and the run's speed (a NetAIF run's summary)."""
     net = summary["network"]
-    return format_rows(summary) + (
+    # A frozen trained start's release (init.release_distance_m): how many envs let go.
+    released = (f"\nlet go of the valve (out of reach): {summary['released_envs']} of {summary['config']['envs']} envs"
+                if "released_envs" in summary and "config" in summary else "")
+    return format_rows(summary) + released + (
         f"\nnetwork: {net['nodes']} nodes, {net['connections']} connections, {net['bytes']} bytes; "
         f"wall {summary['wall_s']:.1f} s (+{summary['compile_s']:.1f} s compile), "
         f"{summary['env_steps_per_s']:.0f} env steps/s on {summary['device']}")

@@ -470,8 +470,12 @@ class DeviceBlocks:
     @staticmethod
     def leaf_axes(axes, tree) -> list:
         """`axes` (a prefix of `tree`: an int or None per subtree), one per leaf of `tree`."""
-        is_none = lambda x: x is None  # noqa: E731
-        return jax.tree_util.tree_leaves(jax.tree.broadcast(axes, tree, is_leaf=is_none), is_leaf=is_none)
+        # None in `axes` is an axis (replicated); None in `tree` is an empty subtree (an optional
+        # Carry field such as `release`), which has no leaves: map each axis over its subtree's leaves.
+        per_subtree = jax.tree_util.tree_map(lambda axis, sub: [axis] * len(jax.tree_util.tree_leaves(sub)),
+                                             axes, tree, is_leaf=lambda x: x is None)
+        return [axis for axes_of in jax.tree_util.tree_leaves(per_subtree, is_leaf=lambda x: isinstance(x, list))
+                for axis in axes_of]
 
     def place(self, tree, axes):
         """tree (host, single-device or already sharded arrays; the whole batch, the same on

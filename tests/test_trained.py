@@ -209,6 +209,9 @@ def test_a_frozen_start_lets_go_of_a_handle_that_stays_out_of_reach(source):
     first = int(at_once.arrays["released_at"][0])
     assert first in (1, 2) and list(at_once.arrays["released_at"]) == [first] * 3
     assert list(at_once.per_env["released_at"]) == [first] * 3 and at_once.summary["released_envs"] == 3
+    from netaif_jax import metrics
+    assert "let go of the valve (out of reach): 3 of 3 envs" in metrics.format_table(at_once.summary)
+    assert "let go" not in metrics.format_table(off.summary)
     np.testing.assert_allclose(at_once.arrays["final_error_deg"], 45.0, atol=0.5)
     assert np.abs(off.arrays["final_error_deg"] - 45.0).max() > 1.0   # without it, the valve turns
     after_three = _deploy(source, "frozen", **{"init.release_distance_m": 1e-6, "init.release_after_s": 0.03})
