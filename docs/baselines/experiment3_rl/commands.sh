@@ -8,9 +8,10 @@ cd "$(dirname "$0")/../../.."
 O="${1:-runs/exp3-rl-eval}"
 ROWS="location_circle=0.05,orientation_circle=20,location_walk=0.2,orientation_walk=20,location_noise_A=0.005,location_noise_B=0.01,location_noise_C=0.1,orientation_noise_A=2,orientation_noise_B=5,orientation_noise_C=20"
 stages() { local out="" row; for row in ${1//,/ }; do out="$out --stage ${row%%=*}=$row:64"; done; echo "$out"; }
-for kind in exp2-ppo exp3-ppo-disturbed; do
+for grid in exp2-ppo/ppo exp3-ppo-disturbed/ppo_disturbed; do   # the grid folder / its label's folder
+  kind="${grid%%/*}"
   for seed in 0 1 2; do
-    run="runs/$kind/ppo/seed_$seed"
+    run="runs/$grid/seed_$seed"
     [[ -e "$run/summary.json" ]] || { echo "skip $run: not trained yet"; continue; }
     python scripts/experiment1/reliability.py --method rl --run-dir "$run" --label "${kind}_seed$seed" --first-seed 0 $(stages "$ROWS") --out "$O"
   done
