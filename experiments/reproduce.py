@@ -153,8 +153,8 @@ class NetaifGrid:
 
     def __init__(self, cfg: ReproduceConfig, base: RunConfig, batch_envs: int, log, counters: Optional[dict] = None):
         self.cfg = cfg
-        from netaif_jax.trained import resolve_networks   # a folder's validated networks, named in the run
-        self.run = resolve_networks(netaif_run_config(cfg, base, batch_envs))
+        from netaif_jax import trained   # a folder's validated networks, named in the run
+        self.run = trained.resolve_networks(netaif_run_config(cfg, base, batch_envs))
         self.experiment = grid_experiment_class()(self.run)
         self.experiment.law_by_filter = law_by_filter_applies(base)
         self.batch_envs = batch_envs
@@ -165,7 +165,6 @@ class NetaifGrid:
         # networks, each env the one its assignment picks for its shape.
         self.trained, self._prepare = None, None
         if self.run.init.path:
-            from netaif_jax import trained
             self.trained, prepare_for = trained.loader(self.run)
             self._prepare = prepare_for(self.experiment.params_in_axes)
         # Totals over every process that worked on this reproduction (a resumed one included).
@@ -464,11 +463,16 @@ def trained_fingerprint(grid: "NetaifGrid") -> str:
     resolves), the stored networks' record, and their weights' bytes (a network retrained in
     place is evaluated again), and the case-C law its filter-C envs take. A different --trained,
     --trained-modes, --trained-networks or case-C law thus names other stages: recomputed, never
-    read from the old ones."""
+    read from the old ones. Where the checkout lies is no part of it: the paths (init.path, the
+    source's path) are left out, since the weights' bytes and the source's record say which
+    networks ran, so a queue running from another worktree reads the same stages."""
     from envs.config_util import non_default
-    record = {"run": non_default(grid.run), "source": grid.trained.source,
+    run = non_default(grid.run)
+    run.get("init", {}).pop("path", None)
+    record = {"run": run, "source": {k: v for k, v in grid.trained.source.items() if k != "path"},
               # its release, at defaults too (round 14 made it the default: stages before it ran without)
-              "release": {"distance_m": grid.run.init.release_distance_m, "after_steps": release_steps(grid.run)}}
+              "release": {"distance_m": grid.run.init.release_distance_m, "after_steps": release_steps(grid.run),
+                          "reads": grid.run.init.release_reads}}
     if grid.experiment.law_by_filter:   # the law its case-C envs get (set per env, not in grid.run)
         record["case_c_law"] = CASE_C_LAW
     digest = hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode())

@@ -292,7 +292,7 @@ class InitConfig(_Config):
     # (scripts/experiment3/select_networks.py), so the run's config says which networks it deployed.
     networks: Tuple[int, ...] = ()
     # Empty networks with this on: the networks the trained folder's deployment.json names (the
-    # validation that chose them, scripts/experiment3/select_networks.py --deployment), resolved into
+    # choice of a validation, with its record; trained.DEPLOYMENT_FILE), resolved into
     # init.networks before the run starts (trained.resolve_networks), so config.json says which
     # ran. False, or a folder without the file: all stored networks.
     networks_from_deployment: bool = True

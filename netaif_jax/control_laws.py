@@ -334,8 +334,8 @@ def release_count(far_steps: jax.Array, distance_m: jax.Array, holding: jax.Arra
                   after_steps) -> jax.Array:
     """Control steps in a row the observed grip has been farther than distance_limit_m from the
     handle while the law holds the grasp [B] int32. Once it reaches after_steps the start has let
-    go (released) and the count stays: a release lasts the episode. deploy.Release is the
-    NumPy twin."""
+    go (released) and the count stays: a release lasts the episode. deploy.Controller.step is
+    the NumPy twin."""
     released = far_steps >= after_steps
     far = holding & (distance_m > distance_limit_m)
     return jnp.where(released, far_steps, jnp.where(far, far_steps + 1, 0)).astype(jnp.int32)

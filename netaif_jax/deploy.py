@@ -595,12 +595,12 @@ class Controller:
         from then on for the episode."""
         command = self.network.step(self.error(observation))
         if self.release_after_steps > 0:
-            s = self.law.slices
-            obs = np.asarray(observation, np.float32)
-            distance = float(np.linalg.norm(obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]))
-            if self.release_reads == "law":   # the law's handle estimate: the grasp-trust blend
-                distance = float(np.float32(1.0 - self.law.grasp_position_trust) * np.float32(distance))
             if not self.released:   # the turn law holds the grasp from its first step
+                s = self.law.slices
+                obs = np.asarray(observation, np.float32)
+                distance = float(np.linalg.norm(obs[s["observed_handle_pos_m"]] - obs[s["grip_pos_m"]]))
+                if self.release_reads == "law":   # the law's handle estimate: the grasp-trust blend
+                    distance = float(np.float32(1.0 - self.law.grasp_position_trust) * np.float32(distance))
                 self.far_steps = self.far_steps + 1 if distance > self.release_distance_m else 0
             if self.released:
                 command = np.zeros_like(command)

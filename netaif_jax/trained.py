@@ -127,14 +127,16 @@ def _from_controller(path: str) -> TrainedNetworks:
                            np.asarray([shape_id], np.int32), config, source)
 
 
-# A trained run folder's validated choice of networks: {"init_networks": [i, ...], "rule": ...,
-# ...}, written by scripts/experiment3/select_networks.py --deployment (and by hand, with its
-# record, where a later round chose). RunConfig.init.networks_from_deployment reads it.
+# A trained run folder's validated choice of networks: {"init_networks": [i, ...], "chosen_by": ...,
+# ...}, written when a validation's rule has chosen (scripts/experiment3/select_networks.py's
+# select.json names the candidates; the record says which rule judged them).
+# RunConfig.init.networks_from_deployment reads it.
 DEPLOYMENT_FILE = "deployment.json"
 
 
 def deployment_networks(path: str) -> Tuple[int, ...]:
-    """The stored networks the folder's deployment.json names (empty: no file, or a file)."""
+    """The stored networks the folder's deployment.json names (empty: the folder has none;
+    ConfigError: a file whose init_networks is not a list of indices)."""
     import json
     file = os.path.join(path, DEPLOYMENT_FILE) if os.path.isdir(path) else ""
     if not file or not os.path.exists(file):

@@ -211,6 +211,26 @@ def test_an_interrupted_reproduction_resumes_with_the_same_numbers(tiny_report, 
     assert code == 2 and "'out'" in capsys.readouterr().err
 
 
+def test_a_trained_stage_s_name_does_not_depend_on_where_the_checkout_lies(tiny_report, tmp_path):
+    """trained_fingerprint leaves the paths out: the same networks read from another folder (a
+    queue's own worktree) name the same stages, and other networks other stages."""
+    import shutil
+    from netaif_jax.config import RunConfig
+    out, _ = tiny_report
+    with open(os.path.join(out, "config.json")) as f:
+        trained = json.load(f)["trained"]
+    moved = str(tmp_path / "elsewhere" / "trained")
+    shutil.copytree(trained, moved)
+    cfg, base = reproduce.preset("tiny"), RunConfig().replace(**{"env.backend": "mujoco"})
+
+    def fingerprint(path, networks=()):
+        grid = reproduce.NetaifGrid(cfg, reproduce.trained_base(base, path, "frozen", networks), cfg.batch_envs,
+                                    lambda msg: None)
+        return reproduce.trained_fingerprint(grid)
+    assert fingerprint(trained) == fingerprint(moved)
+    assert fingerprint(trained, (0, 1, 2)) != fingerprint(trained)
+
+
 # ----- the sequential driver on synthetic draws (no env, no JAX: the batches' contents are data) ----
 def _synthetic_batch(calls, kill_at=None):
     """evaluate_batch for reproduce.bisect_method: Fig. 6's rows and levels meant to pass get
